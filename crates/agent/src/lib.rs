@@ -1,0 +1,5 @@
+//! zson-agent: navigation agents on tch (libtorch) — goal encoders, the SemanticNav policy, PPO
+//! training and the baselines — behind one `Policy` trait that the evaluation loop drives.
+
+pub mod device;
+pub mod policy;

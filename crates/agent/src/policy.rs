@@ -1,0 +1,123 @@
+//! The `Policy` trait every agent implements, and the two baselines that need no network: the
+//! uniform random agent and the shortest-path oracle.
+
+use zson_sim::motion::Action;
+use zson_sim::rng::Rng;
+use zson_sim::task::{Env, Episode, Observation};
+
+/// What a policy decided for one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The action to take.
+    pub action: Action,
+    /// Probabilities of the four actions (in action-id order), when the policy has them.
+    pub probs: Option<[f32; 4]>,
+    /// The critic's value estimate, when the policy has one.
+    pub value: Option<f32>,
+}
+
+/// An agent. The evaluation loop calls `reset` at the start of each episode, then `act` once per
+/// step until the episode ends.
+pub trait Policy: Send {
+    /// The agent's name, as used by `--agent`.
+    fn name(&self) -> &str;
+    /// Starts an episode; `seed` is derived from the run seed and the episode key.
+    fn reset(&mut self, episode: &Episode, seed: u64);
+    /// Chooses an action. `env` gives privileged access (only the oracle uses it).
+    fn act(&mut self, observation: &Observation, env: &Env) -> Decision;
+}
+
+/// Uniform over the four actions.
+#[derive(Debug, Clone)]
+pub struct RandomPolicy {
+    rng: Rng,
+}
+
+impl Default for RandomPolicy {
+    fn default() -> Self {
+        Self { rng: Rng::new(0) }
+    }
+}
+
+impl Policy for RandomPolicy {
+    fn name(&self) -> &str {
+        "random"
+    }
+
+    fn reset(&mut self, _episode: &Episode, seed: u64) {
+        self.rng = Rng::new(seed);
+    }
+
+    fn act(&mut self, _observation: &Observation, _env: &Env) -> Decision {
+        let id = self.rng.below(Action::COUNT) as u8;
+        Decision {
+            action: Action::from_id(id).unwrap_or(Action::Stop),
+            probs: Some([0.25; 4]),
+            value: None,
+        }
+    }
+}
+
+/// The simulator's shortest-path follower.
+#[derive(Debug, Clone, Default)]
+pub struct OraclePolicy;
+
+impl Policy for OraclePolicy {
+    fn name(&self) -> &str {
+        "oracle"
+    }
+
+    fn reset(&mut self, _episode: &Episode, _seed: u64) {}
+
+    fn act(&mut self, _observation: &Observation, env: &Env) -> Decision {
+        Decision {
+            action: env.oracle_action(),
+            probs: None,
+            value: None,
+        }
+    }
+}
+
+/// The agents `--agent` accepts now.
+pub const AGENTS: [&str; 2] = ["random", "oracle"];
+
+/// Builds an agent by name.
+pub fn by_name(name: &str) -> Option<Box<dyn Policy>> {
+    match name {
+        "random" => Some(Box::new(RandomPolicy::default())),
+        "oracle" => Some(Box::new(OraclePolicy)),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+    use zson_sim::category::Category;
+    use zson_sim::config::AgentConfig;
+    use zson_sim::episodes::objectnav_episodes;
+    use zson_sim::generator::{SceneGenerator, Split};
+    use zson_sim::geometry::SceneGeometry;
+
+    #[test]
+    fn random_is_uniform_and_seeded() {
+        let geo = Arc::new(
+            SceneGeometry::new(SceneGenerator::new().split_scene(Split::Val, 0).unwrap()).unwrap(),
+        );
+        let env = Env::new(geo.clone(), AgentConfig::B, None);
+        let ep = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 1, 1.0).remove(0);
+        let obs = Observation::default();
+        let mut p = RandomPolicy::default();
+        p.reset(&ep, 9);
+        let a: Vec<Action> = (0..400).map(|_| p.act(&obs, &env).action).collect();
+        p.reset(&ep, 9);
+        let b: Vec<Action> = (0..400).map(|_| p.act(&obs, &env).action).collect();
+        assert_eq!(a, b);
+        for act in Action::ALL {
+            let n = a.iter().filter(|x| **x == act).count();
+            assert!((60..140).contains(&n), "{act}: {n} of 400");
+        }
+        assert!(by_name("oracle").is_some() && by_name("nope").is_none());
+    }
+}

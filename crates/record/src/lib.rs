@@ -1,0 +1,9 @@
+//! zson-record: the step and episode record schema shared by every sink, and the sinks that write
+//! it: rerun `.rrd`, MCAP (Foxglove schemas) and the `episodes.parquet` table.
+//!
+//! It also knows where the project's Python tools live ([`tools`]), so that programs can say how to
+//! open what they wrote and tests can check files with the formats' own readers.
+
+pub mod rrd;
+pub mod schema;
+pub mod tools;

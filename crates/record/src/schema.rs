@@ -1,0 +1,175 @@
+//! The record schema: what zson writes for every episode and every step. One definition, used by
+//! every sink (rerun, MCAP, parquet) and by analysis.
+
+use serde::{Deserialize, Serialize};
+
+/// An image carried by a record.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ImageData {
+    /// Encoded JPEG bytes.
+    Jpeg {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+        /// The JPEG file contents.
+        bytes: Vec<u8>,
+    },
+    /// Raw RGB, 3 bytes a pixel, row-major.
+    Rgb {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+        /// The pixels.
+        pixels: Vec<u8>,
+    },
+    /// PNG file contents (maps).
+    Png {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+        /// The PNG file contents.
+        bytes: Vec<u8>,
+    },
+}
+
+/// A labelled box of the scene for 3-D views: centre, half sizes, yaw about +y.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneBox {
+    /// Label ("wall", or the category).
+    pub label: String,
+    /// Centre `[x, y, z]`.
+    pub center: [f32; 3],
+    /// Half sizes `[x, y, z]` in the box's frame.
+    pub half_size: [f32; 3],
+    /// Rotation about +y, radians.
+    pub yaw: f32,
+    /// Colour.
+    pub color: [u8; 3],
+}
+
+/// What is known at the start of an episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeStart {
+    /// Scene id.
+    pub scene_id: String,
+    /// Episode id.
+    pub episode_id: String,
+    /// "objectnav" or "imagenav".
+    pub task: String,
+    /// The goal text (ObjectNav) or description (ImageNav).
+    pub goal: String,
+    /// The goal category, for ObjectNav.
+    pub goal_category: Option<String>,
+    /// Agent name.
+    pub agent: String,
+    /// Agent configuration ("A", "B").
+    pub config: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Start position `[x, y, z]`.
+    pub start_position: [f32; 3],
+    /// Start rotation `[x, y, z, w]`.
+    pub start_rotation: [f32; 4],
+    /// Geodesic start-to-goal distance.
+    pub geodesic_distance: f32,
+    /// Camera intrinsics (fx, fy, cx, cy) and resolution.
+    pub camera: CameraInfo,
+    /// The shortest path's waypoints `[x, y, z]`.
+    #[serde(default)]
+    pub shortest_path: Vec<[f32; 3]>,
+    /// The goal embedding, when an encoder made one.
+    #[serde(default)]
+    pub goal_embedding: Option<Vec<f32>>,
+    /// Scene boxes for 3-D views (walls, objects).
+    #[serde(skip)]
+    pub boxes: Vec<SceneBox>,
+    /// Top-down map picture.
+    #[serde(skip)]
+    pub map: Option<ImageData>,
+    /// Map pixel of world `[x, z]`: `px = (x - origin_x) * ppm`.
+    pub map_origin: [f32; 2],
+    /// Map pixels per metre.
+    pub map_pixels_per_metre: f32,
+}
+
+/// A pinhole camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CameraInfo {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Focal length, pixels.
+    pub focal: f32,
+    /// Camera height above the floor, metres.
+    pub mount_height: f32,
+}
+
+/// One step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Episode id.
+    pub episode_id: String,
+    /// Step number: 0 is the observation after reset, k the state after the k-th action.
+    pub step: u32,
+    /// Position `[x, y, z]`.
+    pub position: [f32; 3],
+    /// Rotation `[x, y, z, w]`.
+    pub rotation: [f32; 4],
+    /// Action taken to reach this step (None at step 0).
+    pub action: Option<u8>,
+    /// Action name.
+    pub action_name: Option<String>,
+    /// Reward received for that action.
+    pub reward: f32,
+    /// Reward terms: success, angle_success, progress, angle_progress, slack.
+    pub reward_terms: [f32; 5],
+    /// Geodesic distance to goal.
+    pub distance_to_goal: f32,
+    /// Angle to goal heading (ImageNav), radians.
+    pub angle_to_goal: f32,
+    /// The action hit an obstacle.
+    pub collided: bool,
+    /// Fraction of the image showing the goal.
+    pub goal_visible: Option<f32>,
+    /// The room the agent is in.
+    pub room: Option<String>,
+    /// Goal–observation similarity from the goal encoder.
+    pub goal_similarity: Option<f32>,
+    /// Policy action probabilities.
+    pub action_probs: Option<[f32; 4]>,
+    /// Policy value estimate.
+    pub value: Option<f32>,
+    /// The ego RGB image.
+    #[serde(skip)]
+    pub rgb: Option<ImageData>,
+}
+
+/// How an episode ended, with its metrics under Habitat's names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeOutcome {
+    /// Scene id.
+    pub scene_id: String,
+    /// Episode id.
+    pub episode_id: String,
+    /// 1.0 for success.
+    pub success: f32,
+    /// SPL.
+    pub spl: f32,
+    /// SoftSPL.
+    pub soft_spl: f32,
+    /// Final geodesic distance to goal.
+    pub distance_to_goal: f32,
+    /// Collisions.
+    #[serde(rename = "collisions.count")]
+    pub collisions: u32,
+    /// Number of actions.
+    pub num_steps: u32,
+    /// Walked path length, metres.
+    pub path_length: f32,
+    /// "success", "stopped_outside" or "step_limit".
+    pub outcome: String,
+}

@@ -1,0 +1,138 @@
+//! The toolchain check: files written with our Rust dependencies open in the formats' own readers
+//! (rerun's CLI, Python's `mcap` reader with its protobuf decoder).
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+
+use foxglove::Encode;
+use zson_record::tools::PythonEnv;
+
+#[test]
+fn tiny_rrd_passes_rerun_rrd_verify() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tiny.rrd");
+    let rec = rerun::RecordingStreamBuilder::new("zson_toolchain_check")
+        .enabled(true)
+        .save(&path)
+        .unwrap();
+    for step in 0..5i64 {
+        rec.set_time_sequence("step", step);
+        rec.log("reward", &rerun::Scalars::single(step as f64 * 0.5))
+            .unwrap();
+        let rgb: Vec<u8> = (0..8 * 6 * 3)
+            .map(|i| (i as i64 * 7 + step) as u8)
+            .collect();
+        rec.log("rgb", &rerun::Image::from_rgb24(rgb, [8, 6]))
+            .unwrap();
+    }
+    rec.flush_blocking().unwrap();
+    drop(rec);
+    assert!(std::fs::metadata(&path).unwrap().len() > 0);
+
+    let env = PythonEnv::locate();
+    let mut cmd = env.rerun().unwrap();
+    cmd.args(["rrd", "verify"]).arg(&path);
+    let (ok, out, err) = PythonEnv::run(cmd, "rerun").unwrap();
+    assert!(ok, "rerun rrd verify refused the file:\n{out}\n{err}");
+}
+
+/// The Python side: prints one JSON line per message, decoding protobuf messages.
+const READ_MCAP_PY: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+protobuf = DecoderFactory()
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    for schema, channel, message in reader.iter_messages(log_time_order=False):
+        if channel.message_encoding == "json":
+            value = json.loads(message.data)
+        else:
+            decoded = protobuf.decoder_for(channel.message_encoding, schema)(message.data)
+            value = {"format": decoded.format, "frame_id": decoded.frame_id, "len": len(decoded.data),
+                     "sum": sum(decoded.data)}
+        print(json.dumps({"topic": channel.topic, "schema": schema.name, "log_time": message.log_time,
+                          "sequence": message.sequence, "value": value}, sort_keys=True))
+"#;
+
+#[test]
+fn tiny_mcap_reads_back_message_for_message_in_python() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tiny.mcap");
+    let file = BufWriter::new(std::fs::File::create(&path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("")
+        .create(file)
+        .unwrap();
+
+    let json_schema =
+        br#"{"type":"object","properties":{"step":{"type":"integer"},"reward":{"type":"number"}}}"#;
+    let step_schema = w
+        .add_schema("zson.Step", "jsonschema", json_schema)
+        .unwrap();
+    let step_ch = w
+        .add_channel(step_schema, "/step", "json", &BTreeMap::new())
+        .unwrap();
+    let img_schema = foxglove::schemas::CompressedImage::get_schema().unwrap();
+    let img_schema_id = w
+        .add_schema(&img_schema.name, &img_schema.encoding, &img_schema.data)
+        .unwrap();
+    let img_ch = w
+        .add_channel(img_schema_id, "/camera/rgb", "protobuf", &BTreeMap::new())
+        .unwrap();
+
+    let mut expected = Vec::new();
+    for step in 0..4u32 {
+        let t = u64::from(step) * 100_000_000;
+        let body = serde_json::json!({"step": step, "reward": f64::from(step) - 0.01});
+        let header = mcap::records::MessageHeader {
+            channel_id: step_ch,
+            sequence: step * 2,
+            log_time: t,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&header, body.to_string().as_bytes())
+            .unwrap();
+        expected.push(
+            serde_json::json!({"topic": "/step", "schema": "zson.Step", "log_time": t,
+            "sequence": step * 2, "value": body}),
+        );
+
+        let data: Vec<u8> = (0..32u32).map(|i| (i * 3 + step) as u8).collect();
+        let sum: u64 = data.iter().map(|&b| u64::from(b)).sum();
+        let img = foxglove::schemas::CompressedImage {
+            timestamp: None,
+            frame_id: "camera".into(),
+            data: data.into(),
+            format: "jpeg".into(),
+        };
+        let mut buf = Vec::new();
+        img.encode(&mut buf).unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: img_ch,
+            sequence: step * 2 + 1,
+            log_time: t,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&header, &buf).unwrap();
+        expected.push(
+            serde_json::json!({"topic": "/camera/rgb", "schema": "foxglove.CompressedImage",
+            "log_time": t, "sequence": step * 2 + 1,
+            "value": {"format": "jpeg", "frame_id": "camera", "len": 32, "sum": sum}}),
+        );
+    }
+    w.finish().unwrap();
+    drop(w);
+
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().unwrap();
+    cmd.arg("-c").arg(READ_MCAP_PY).arg(&path);
+    let (ok, out, err) = PythonEnv::run(cmd, "python").unwrap();
+    assert!(ok, "python mcap reader failed:\n{err}");
+    let got: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(got, expected);
+}

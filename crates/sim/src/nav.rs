@@ -1,0 +1,665 @@
+//! The navigable area of a scene for one agent body, and geodesic distances on it.
+//!
+//! The area is a 5 cm grid whose cells are free when a disc of the agent's radius centred there
+//! touches no obstacle lower than the agent and lies inside a room. Geodesic distance fields are
+//! any-angle: a Dijkstra sweep over the grid in which every cell remembers an *anchor* it sees in a
+//! straight line (a goal point, or a cell at an obstacle corner) with the anchor's own distance, so
+//! distances follow straight segments between corners as the true shortest path does, rather than
+//! the 8 grid directions (which would be up to 8% long).
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use crate::geom::{Rect, Vec2};
+use crate::geometry::SceneGeometry;
+
+/// Grid cell size, metres.
+pub const NAV_RES: f32 = 0.05;
+
+/// Obstacles lower than this are stepped over (rugs, the lowest trims).
+pub const STEP_HEIGHT: f32 = 0.02;
+
+/// The navigable area for one body (radius, height).
+#[derive(Debug, Clone)]
+pub struct NavGrid {
+    /// Agent radius it was built for.
+    pub radius: f32,
+    /// Agent height it was built for.
+    pub height: f32,
+    origin: Vec2,
+    w: usize,
+    h: usize,
+    free: Vec<bool>,
+    component: Vec<u32>,
+    component_sizes: Vec<u32>,
+}
+
+impl NavGrid {
+    /// Builds the area of `geo` for a body of `radius` and `height`.
+    pub fn new(geo: &SceneGeometry, radius: f32, height: f32) -> Self {
+        let b = geo.bounds;
+        let w = (b.width() / NAV_RES).ceil() as usize + 1;
+        let h = (b.depth() / NAV_RES).ceil() as usize + 1;
+        let origin = b.min;
+        let mut free = vec![false; w * h];
+        for z in 0..h {
+            for x in 0..w {
+                let p = origin + Vec2::new((x as f32 + 0.5) * NAV_RES, (z as f32 + 0.5) * NAV_RES);
+                free[z * w + x] = geo.room_at(p).is_some();
+            }
+        }
+        for (prism, aabb) in geo.prisms.iter().zip(&geo.prism_aabbs) {
+            if prism.part.y0 >= height || prism.part.y1 <= STEP_HEIGHT {
+                continue;
+            }
+            let a = aabb.inflate(radius);
+            let x0 = (((a.min.x - origin.x) / NAV_RES).floor().max(0.0) as usize).min(w - 1);
+            let x1 = (((a.max.x - origin.x) / NAV_RES).ceil().max(0.0) as usize).min(w - 1);
+            let z0 = (((a.min.y - origin.y) / NAV_RES).floor().max(0.0) as usize).min(h - 1);
+            let z1 = (((a.max.y - origin.y) / NAV_RES).ceil().max(0.0) as usize).min(h - 1);
+            for z in z0..=z1 {
+                for x in x0..=x1 {
+                    let i = z * w + x;
+                    if free[i] {
+                        let p = origin
+                            + Vec2::new((x as f32 + 0.5) * NAV_RES, (z as f32 + 0.5) * NAV_RES);
+                        if prism.part.footprint.distance(p) < radius {
+                            free[i] = false;
+                        }
+                    }
+                }
+            }
+        }
+        let mut grid = Self {
+            radius,
+            height,
+            origin,
+            w,
+            h,
+            free,
+            component: Vec::new(),
+            component_sizes: Vec::new(),
+        };
+        grid.label_components();
+        grid
+    }
+
+    fn label_components(&mut self) {
+        let n = self.w * self.h;
+        self.component = vec![u32::MAX; n];
+        self.component_sizes.clear();
+        let mut stack = Vec::new();
+        for start in 0..n {
+            if !self.free[start] || self.component[start] != u32::MAX {
+                continue;
+            }
+            let label = self.component_sizes.len() as u32;
+            let mut size = 0u32;
+            self.component[start] = label;
+            stack.push(start);
+            while let Some(c) = stack.pop() {
+                size += 1;
+                let nbs: Vec<usize> = self.neighbors4(c).collect();
+                for nb in nbs {
+                    if self.free[nb] && self.component[nb] == u32::MAX {
+                        self.component[nb] = label;
+                        stack.push(nb);
+                    }
+                }
+            }
+            self.component_sizes.push(size);
+        }
+    }
+
+    fn neighbors4(&self, c: usize) -> impl Iterator<Item = usize> + '_ {
+        let (x, z) = (c % self.w, c / self.w);
+        let w = self.w;
+        [
+            (x > 0).then(|| c - 1),
+            (x + 1 < self.w).then(|| c + 1),
+            (z > 0).then(|| c - w),
+            (z + 1 < self.h).then(|| c + w),
+        ]
+        .into_iter()
+        .flatten()
+    }
+
+    /// Grid width and height in cells.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.w, self.h)
+    }
+
+    /// World position of the centre of cell `i`.
+    #[inline]
+    pub fn cell_center(&self, i: usize) -> Vec2 {
+        self.origin
+            + Vec2::new(
+                ((i % self.w) as f32 + 0.5) * NAV_RES,
+                ((i / self.w) as f32 + 0.5) * NAV_RES,
+            )
+    }
+
+    /// The cell containing `p`, if inside the grid.
+    #[inline]
+    pub fn cell_of(&self, p: Vec2) -> Option<usize> {
+        let x = ((p.x - self.origin.x) / NAV_RES).floor();
+        let z = ((p.y - self.origin.y) / NAV_RES).floor();
+        if x < 0.0 || z < 0.0 || x as usize >= self.w || z as usize >= self.h {
+            return None;
+        }
+        Some(z as usize * self.w + x as usize)
+    }
+
+    /// True when cell `i` is navigable.
+    #[inline]
+    pub fn is_free_cell(&self, i: usize) -> bool {
+        self.free[i]
+    }
+
+    /// True when the point's cell is navigable.
+    pub fn is_navigable(&self, p: Vec2) -> bool {
+        self.cell_of(p).is_some_and(|i| self.free[i])
+    }
+
+    /// The connected component (island) of a navigable cell.
+    pub fn component_of(&self, i: usize) -> Option<u32> {
+        let c = self.component[i];
+        (c != u32::MAX).then_some(c)
+    }
+
+    /// The largest island, the house's main navigable area.
+    pub fn main_component(&self) -> Option<u32> {
+        self.component_sizes
+            .iter()
+            .enumerate()
+            .max_by_key(|(i, s)| (**s, std::cmp::Reverse(*i)))
+            .map(|(i, _)| i as u32)
+    }
+
+    /// Area of an island, m².
+    pub fn component_area(&self, c: u32) -> f32 {
+        self.component_sizes
+            .get(c as usize)
+            .map_or(0.0, |s| *s as f32 * NAV_RES * NAV_RES)
+    }
+
+    /// All navigable cells of an island.
+    pub fn cells_in(&self, c: u32) -> impl Iterator<Item = usize> + '_ {
+        (0..self.free.len()).filter(move |&i| self.component[i] == c)
+    }
+
+    /// Navigable cell centres within `rect`, for sampling.
+    pub fn free_cells_in_rect(&self, rect: &Rect) -> Vec<usize> {
+        let mut out = Vec::new();
+        let x0 =
+            (((rect.min.x - self.origin.x) / NAV_RES).floor().max(0.0) as usize).min(self.w - 1);
+        let x1 =
+            (((rect.max.x - self.origin.x) / NAV_RES).ceil().max(0.0) as usize).min(self.w - 1);
+        let z0 =
+            (((rect.min.y - self.origin.y) / NAV_RES).floor().max(0.0) as usize).min(self.h - 1);
+        let z1 =
+            (((rect.max.y - self.origin.y) / NAV_RES).ceil().max(0.0) as usize).min(self.h - 1);
+        for z in z0..=z1 {
+            for x in x0..=x1 {
+                let i = z * self.w + x;
+                if self.free[i] && rect.contains(self.cell_center(i)) {
+                    out.push(i);
+                }
+            }
+        }
+        out
+    }
+
+    /// The nearest navigable cell to `p` within `max_cells` cells (Chebyshev), if any.
+    pub fn nearest_free(&self, p: Vec2, max_cells: usize) -> Option<usize> {
+        let x = ((p.x - self.origin.x) / NAV_RES).floor() as isize;
+        let z = ((p.y - self.origin.y) / NAV_RES).floor() as isize;
+        let mut best: Option<(f32, usize)> = None;
+        let m = max_cells as isize;
+        for dz in -m..=m {
+            for dx in -m..=m {
+                let (cx, cz) = (x + dx, z + dz);
+                if cx < 0 || cz < 0 || cx as usize >= self.w || cz as usize >= self.h {
+                    continue;
+                }
+                let i = cz as usize * self.w + cx as usize;
+                if self.free[i] {
+                    let d = (self.cell_center(i) - p).length_squared();
+                    if best.is_none_or(|(bd, _)| d < bd) {
+                        best = Some((d, i));
+                    }
+                }
+            }
+        }
+        best.map(|(_, i)| i)
+    }
+
+    /// True when the straight segment `a`–`b` crosses only navigable cells (exact cell walk).
+    pub fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
+        let inv = 1.0 / NAV_RES;
+        let ga = (a - self.origin) * inv;
+        let gb = (b - self.origin) * inv;
+        let (mut x, mut z) = (ga.x.floor() as isize, ga.y.floor() as isize);
+        let (xe, ze) = (gb.x.floor() as isize, gb.y.floor() as isize);
+        let d = gb - ga;
+        let sx: isize = if d.x > 0.0 { 1 } else { -1 };
+        let sz: isize = if d.y > 0.0 { 1 } else { -1 };
+        let tdx = if d.x != 0.0 {
+            (1.0 / d.x).abs()
+        } else {
+            f32::INFINITY
+        };
+        let tdz = if d.y != 0.0 {
+            (1.0 / d.y).abs()
+        } else {
+            f32::INFINITY
+        };
+        let mut tx = if d.x > 0.0 {
+            ((x + 1) as f32 - ga.x) / d.x
+        } else if d.x < 0.0 {
+            (x as f32 - ga.x) / d.x
+        } else {
+            f32::INFINITY
+        };
+        let mut tz = if d.y > 0.0 {
+            ((z + 1) as f32 - ga.y) / d.y
+        } else if d.y < 0.0 {
+            (z as f32 - ga.y) / d.y
+        } else {
+            f32::INFINITY
+        };
+        let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
+        for _ in 0..=n {
+            if x < 0 || z < 0 || x as usize >= self.w || z as usize >= self.h {
+                return false;
+            }
+            if !self.free[z as usize * self.w + x as usize] {
+                return false;
+            }
+            if x == xe && z == ze {
+                return true;
+            }
+            if tx < tz {
+                tx += tdx;
+                x += sx;
+            } else {
+                tz += tdz;
+                z += sz;
+            }
+        }
+        true
+    }
+}
+
+/// Geodesic distances from every navigable cell to the nearest of a set of goal points.
+#[derive(Debug, Clone)]
+pub struct DistanceField {
+    dist: Vec<f32>,
+    anchor: Vec<u32>,
+    anchors: Vec<(Vec2, f32)>,
+    w: usize,
+}
+
+#[derive(PartialEq)]
+struct Item(f32, usize);
+impl Eq for Item {}
+impl PartialOrd for Item {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Item {
+    fn cmp(&self, other: &Self) -> Ordering {
+        // Min-heap on distance; ties broken by cell index for determinism.
+        other
+            .0
+            .total_cmp(&self.0)
+            .then_with(|| other.1.cmp(&self.1))
+    }
+}
+
+const NEIGHBORS8: [(isize, isize); 8] = [
+    (-1, 0),
+    (1, 0),
+    (0, -1),
+    (0, 1),
+    (-1, -1),
+    (1, -1),
+    (-1, 1),
+    (1, 1),
+];
+
+impl DistanceField {
+    /// Builds the field of `grid` to the nearest of `goals`. Goals off the navigable area snap to
+    /// the nearest navigable cell within 0.5 m; goals further off are ignored.
+    pub fn new(grid: &NavGrid, goals: &[Vec2]) -> Self {
+        let n = grid.w * grid.h;
+        let mut dist = vec![f32::INFINITY; n];
+        let mut anchor = vec![u32::MAX; n];
+        let mut anchors: Vec<(Vec2, f32)> = Vec::new();
+        let mut cell_anchor = vec![u32::MAX; n];
+        let mut closed = vec![false; n];
+        let mut heap = BinaryHeap::new();
+        for &g in goals {
+            let Some(c) = grid
+                .cell_of(g)
+                .filter(|&c| grid.free[c])
+                .or_else(|| grid.nearest_free(g, 10))
+            else {
+                continue;
+            };
+            let gp = if grid.free[grid.cell_of(g).unwrap_or(c)] {
+                g
+            } else {
+                grid.cell_center(c)
+            };
+            let ai = anchors.len() as u32;
+            anchors.push((gp, 0.0));
+            let d = (grid.cell_center(c) - gp).length();
+            if d < dist[c] {
+                dist[c] = d;
+                anchor[c] = ai;
+                heap.push(Item(d, c));
+            }
+        }
+        let (w, h) = (grid.w as isize, grid.h as isize);
+        while let Some(Item(d, c)) = heap.pop() {
+            if closed[c] || d > dist[c] {
+                continue;
+            }
+            let pc = grid.cell_center(c);
+            let (ax, ad) = anchors[anchor[c] as usize];
+            if !grid.line_of_sight(pc, ax) {
+                // The optimistic anchor is hidden: take the best closed neighbour's view instead.
+                let (cx, cz) = ((c % grid.w) as isize, (c / grid.w) as isize);
+                let mut best = (f32::INFINITY, u32::MAX);
+                for (dx, dz) in NEIGHBORS8 {
+                    let (nx, nz) = (cx + dx, cz + dz);
+                    if nx < 0 || nz < 0 || nx >= w || nz >= h {
+                        continue;
+                    }
+                    let nb = (nz * w + nx) as usize;
+                    if !closed[nb] {
+                        continue;
+                    }
+                    let (nax, nad) = anchors[anchor[nb] as usize];
+                    let via = nad + (pc - nax).length();
+                    if via < best.0 && grid.line_of_sight(pc, nax) {
+                        best = (via, anchor[nb]);
+                    }
+                    let direct = dist[nb] + (pc - grid.cell_center(nb)).length();
+                    if direct < best.0 {
+                        if cell_anchor[nb] == u32::MAX {
+                            cell_anchor[nb] = anchors.len() as u32;
+                            anchors.push((grid.cell_center(nb), dist[nb]));
+                        }
+                        best = (direct, cell_anchor[nb]);
+                    }
+                }
+                if best.1 == u32::MAX {
+                    continue;
+                }
+                dist[c] = best.0;
+                anchor[c] = best.1;
+                if heap.peek().is_some_and(|top| top.0 < best.0) {
+                    heap.push(Item(best.0, c));
+                    continue;
+                }
+            } else {
+                dist[c] = ad + (pc - ax).length();
+            }
+            closed[c] = true;
+            let (a_pos, a_d) = anchors[anchor[c] as usize];
+            let (cx, cz) = ((c % grid.w) as isize, (c / grid.w) as isize);
+            for (dx, dz) in NEIGHBORS8 {
+                let (nx, nz) = (cx + dx, cz + dz);
+                if nx < 0 || nz < 0 || nx >= w || nz >= h {
+                    continue;
+                }
+                let nb = (nz * w + nx) as usize;
+                if !grid.free[nb] || closed[nb] {
+                    continue;
+                }
+                // Diagonal moves may not cut a blocked corner.
+                if dx != 0 && dz != 0 {
+                    let side1 = (cz * w + nx) as usize;
+                    let side2 = (nz * w + cx) as usize;
+                    if !grid.free[side1] || !grid.free[side2] {
+                        continue;
+                    }
+                }
+                let cand = a_d + (grid.cell_center(nb) - a_pos).length();
+                if cand < dist[nb] {
+                    dist[nb] = cand;
+                    anchor[nb] = anchor[c];
+                    heap.push(Item(cand, nb));
+                }
+            }
+        }
+        for i in 0..n {
+            if !closed[i] {
+                dist[i] = f32::INFINITY;
+                anchor[i] = u32::MAX;
+            }
+        }
+        Self {
+            dist,
+            anchor,
+            anchors,
+            w: grid.w,
+        }
+    }
+
+    /// Geodesic distance from `p` to the nearest goal (infinite when unreachable or off the area).
+    pub fn distance(&self, grid: &NavGrid, p: Vec2) -> f32 {
+        self.best(grid, p).map_or(f32::INFINITY, |(d, _)| d)
+    }
+
+    /// The next waypoint on the shortest path from `p`: the anchor `p`'s cell sees, which is a goal
+    /// or an obstacle corner.
+    pub fn waypoint(&self, grid: &NavGrid, p: Vec2) -> Option<Vec2> {
+        self.best(grid, p).map(|(_, a)| self.anchors[a as usize].0)
+    }
+
+    fn best(&self, grid: &NavGrid, p: Vec2) -> Option<(f32, u32)> {
+        let x = ((p.x - grid.origin.x) / NAV_RES).floor() as isize;
+        let z = ((p.y - grid.origin.y) / NAV_RES).floor() as isize;
+        let mut best: Option<(f32, u32)> = None;
+        // A body touching an obstacle can stand in a cell whose centre is blocked: then trust the
+        // neighbours (and look one ring further) instead of asking them to see the point.
+        let centre_free = grid.cell_of(p).is_some_and(|c| grid.free[c]);
+        let reach: isize = if centre_free { 1 } else { 2 };
+        for dz in -reach..=reach {
+            for dx in -reach..=reach {
+                let (cx, cz) = (x + dx, z + dz);
+                if cx < 0 || cz < 0 || cx as usize >= self.w || cz as usize >= grid.h {
+                    continue;
+                }
+                let i = cz as usize * self.w + cx as usize;
+                let a = self.anchor[i];
+                if a == u32::MAX {
+                    continue;
+                }
+                let (ap, ad) = self.anchors[a as usize];
+                let d = ad + (p - ap).length();
+                // The centre cell is trusted; neighbours only when they see p.
+                if (!centre_free
+                    || (dx == 0 && dz == 0)
+                    || grid.line_of_sight(grid.cell_center(i), p))
+                    && best.is_none_or(|(bd, _)| d < bd)
+                {
+                    best = Some((d, a));
+                }
+            }
+        }
+        best
+    }
+
+    /// Distance stored for cell `i`.
+    pub fn cell_distance(&self, i: usize) -> f32 {
+        self.dist[i]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::material::Material;
+    use crate::room::RoomType;
+    use crate::scene::{Door, FreeWall, Room, Scene};
+    use std::f32::consts::PI;
+
+    fn room(min: [f32; 2], max: [f32; 2]) -> Room {
+        Room {
+            kind: RoomType::LivingRoom,
+            min,
+            max,
+            floor: Material::Wood,
+            floor_color: [150, 110, 70],
+            wall: Material::Paint,
+            wall_color: [230, 230, 220],
+        }
+    }
+
+    fn scene(rooms: Vec<Room>, doors: Vec<Door>, free_walls: Vec<FreeWall>) -> SceneGeometry {
+        SceneGeometry::new(Scene {
+            id: "test/nav".into(),
+            format: crate::scene::SCENE_FORMAT_VERSION,
+            generator_version: 0,
+            wall_height: 2.6,
+            wall_thickness: 0.1,
+            door_height: 2.1,
+            rooms,
+            doors,
+            free_walls,
+            objects: vec![],
+        })
+        .unwrap()
+    }
+
+    fn rel_err(got: f32, want: f32) -> f32 {
+        (got - want).abs() / want
+    }
+
+    #[test]
+    fn open_floor_is_euclidean() {
+        let g = scene(vec![room([0.0, 0.0], [10.0, 8.0])], vec![], vec![]);
+        let nav = NavGrid::new(&g, 0.1, 1.5);
+        let goal = Vec2::new(1.3, 1.1);
+        let f = DistanceField::new(&nav, &[goal]);
+        for p in [
+            Vec2::new(8.7, 6.9),
+            Vec2::new(1.3, 7.0),
+            Vec2::new(9.0, 1.2),
+            Vec2::new(5.55, 3.33),
+        ] {
+            let want = (p - goal).length();
+            let got = f.distance(&nav, p);
+            assert!(rel_err(got, want) < 0.01, "{p:?}: {got} vs {want}");
+        }
+    }
+
+    /// A wall from (5, 0) to (5, 6) in a 10×8 room: from (2, 3) to (8, 3) the path rounds the wall
+    /// end at (5, 6), kept `r + t/2` away from it.
+    #[test]
+    fn around_a_wall_end_within_one_percent() {
+        let g = scene(
+            vec![room([0.0, 0.0], [10.0, 8.0])],
+            vec![],
+            vec![FreeWall {
+                from: [5.0, 0.0],
+                to: [5.0, 6.0],
+            }],
+        );
+        let r = 0.1;
+        let nav = NavGrid::new(&g, r, 1.5);
+        let (a, b) = (Vec2::new(2.0, 3.0), Vec2::new(8.0, 3.0));
+        let f = DistanceField::new(&nav, &[b]);
+        let got = f.distance(&nav, a);
+        // Exact: tangents to the circle of radius rho = r + t/2 around the wall's end cap, which is
+        // a square end; its corners (4.95, 6) and (5.05, 6) each carry a quarter circle of radius r.
+        // Shortest path: tangent from a to the circle around (4.95, 6), arc, straight 0.1 across the
+        // cap top, arc, tangent to b.
+        let c1 = Vec2::new(4.95, 6.0);
+        let c2 = Vec2::new(5.05, 6.0);
+        let tangent = |p: Vec2, c: Vec2| ((p - c).length_squared() - r * r).sqrt();
+        let l1 = tangent(a, c1);
+        let l2 = tangent(b, c2);
+        // Angle turned at each corner: between the tangent direction and horizontal.
+        let ang = |p: Vec2, c: Vec2| {
+            let d = c - p;
+            let alpha = d.y.atan2(d.x.abs()); // elevation of the centre
+            let beta = (r / d.length()).asin();
+            alpha + beta // tangent direction elevation
+        };
+        let arc = r * (ang(a, c1) + ang(b, c2));
+        let want = l1 + l2 + arc + (c2.x - c1.x);
+        assert!(rel_err(got, want) < 0.01, "{got} vs exact {want}");
+        assert!(got > (b - a).length() + 1.0);
+        let _ = PI;
+    }
+
+    #[test]
+    fn through_a_doorway_within_one_percent() {
+        let g = scene(
+            vec![room([0.0, 0.0], [4.0, 4.0]), room([4.0, 0.0], [8.0, 4.0])],
+            vec![Door {
+                center: [4.0, 3.0],
+                width: 0.9,
+            }],
+            vec![],
+        );
+        for r in [0.1f32, 0.18] {
+            let nav = NavGrid::new(&g, r, 0.88);
+            let (a, b) = (Vec2::new(1.0, 1.0), Vec2::new(7.0, 1.0));
+            let f = DistanceField::new(&nav, &[b]);
+            let got = f.distance(&nav, a);
+            // The door jambs are wall ends at z = 2.55 (door from 2.55 to 3.45), x from 3.95 to 4.05;
+            // the path passes the jamb corners (3.95, 2.55) and (4.05, 2.55) at distance r.
+            let c1 = Vec2::new(3.95, 2.55);
+            let c2 = Vec2::new(4.05, 2.55);
+            let tangent = |p: Vec2, c: Vec2| ((p - c).length_squared() - r * r).sqrt();
+            let ang = |p: Vec2, c: Vec2| {
+                let d = c - p;
+                d.y.atan2(d.x.abs()) + (r / d.length()).asin()
+            };
+            let want = tangent(a, c1) + tangent(b, c2) + r * (ang(a, c1) + ang(b, c2)) + 0.1;
+            assert!(
+                rel_err(got, want) < 0.01,
+                "radius {r}: {got} vs exact {want}"
+            );
+            assert!(
+                nav.is_navigable(Vec2::new(4.0, 3.0)),
+                "the doorway is passable at radius {r}"
+            );
+        }
+    }
+
+    #[test]
+    fn unreachable_is_infinite() {
+        // Two rooms, no door.
+        let g = scene(
+            vec![room([0.0, 0.0], [4.0, 4.0]), room([4.0, 0.0], [8.0, 4.0])],
+            vec![],
+            vec![],
+        );
+        let nav = NavGrid::new(&g, 0.1, 1.5);
+        let f = DistanceField::new(&nav, &[Vec2::new(6.0, 2.0)]);
+        assert!(f.distance(&nav, Vec2::new(2.0, 2.0)).is_infinite());
+        assert!(f.distance(&nav, Vec2::new(6.5, 2.0)).is_finite());
+        assert!(f.distance(&nav, Vec2::new(-20.0, 2.0)).is_infinite());
+        let main = nav.main_component().unwrap();
+        assert!(nav.component_area(main) > 10.0);
+    }
+
+    #[test]
+    fn walls_keep_the_radius_clear() {
+        let g = scene(vec![room([0.0, 0.0], [4.0, 4.0])], vec![], vec![]);
+        let nav = NavGrid::new(&g, 0.18, 0.88);
+        // Wall inner face at 0.05: centres closer than 0.23 are blocked.
+        assert!(!nav.is_navigable(Vec2::new(0.2, 2.0)));
+        assert!(nav.is_navigable(Vec2::new(0.3, 2.0)));
+        assert!(nav.line_of_sight(Vec2::new(1.0, 1.0), Vec2::new(3.0, 3.0)));
+        assert!(!nav.line_of_sight(Vec2::new(1.0, 1.0), Vec2::new(-1.0, 1.0)));
+    }
+}

@@ -1,0 +1,542 @@
+//! Episodes and the environment: a Gymnasium-like `reset` / `step` over one scene, for ImageNav
+//! and ObjectNav, with Habitat's metrics and the paper's rewards.
+
+use std::sync::Arc;
+
+use crate::category::Category;
+use crate::config::AgentConfig;
+use crate::geom::{Vec2, heading_forward, quaternion_heading, wrap_angle};
+use crate::geometry::SceneGeometry;
+use crate::metrics;
+use crate::motion::{Action, AgentState, Collider};
+use crate::nav::{DistanceField, NavGrid};
+use crate::render::{Frame, Outputs, Renderer};
+use crate::reward::{RewardInput, RewardKind, RewardTerms};
+use crate::room::RoomType;
+
+/// Default step limit (Habitat's and ZSON's).
+pub const MAX_STEPS: u32 = 500;
+/// ImageNav success distance, metres.
+pub const IMAGENAV_SUCCESS_DISTANCE: f32 = 1.0;
+/// ImageNav angle-success threshold, degrees.
+pub const IMAGENAV_SUCCESS_ANGLE_DEG: f32 = 25.0;
+/// ObjectNav success distance to a view point, metres.
+pub const OBJECTNAV_SUCCESS_DISTANCE: f32 = 0.1;
+
+/// An object goal: a text and the instances that satisfy it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectGoal {
+    /// The goal as the agent is told it ("sofa", "kitchen sink", "a sink and a stove").
+    pub text: String,
+    /// The category sought.
+    pub category: Category,
+    /// For a room-qualified goal: only instances in rooms of this type count.
+    pub room: Option<RoomType>,
+    /// For a compound goal: only instances in a room that also holds this category count.
+    pub with: Option<Category>,
+    /// The qualifying instances, each with its view points.
+    pub instances: Vec<GoalInstance>,
+}
+
+/// One object instance that satisfies a goal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalInstance {
+    /// Index of the object in the scene's objects.
+    pub object: u32,
+    /// Its position `[x, z]` (footprint centre).
+    pub position: [f32; 2],
+    /// View points `[x, z]`: navigable places within 1 m of it that see it.
+    pub view_points: Vec<[f32; 2]>,
+}
+
+impl ObjectGoal {
+    /// Every view point of every instance.
+    pub fn view_points(&self) -> impl Iterator<Item = [f32; 2]> + '_ {
+        self.instances
+            .iter()
+            .flat_map(|i| i.view_points.iter().copied())
+    }
+
+    /// The object indices of the instances.
+    pub fn object_ids(&self) -> impl Iterator<Item = u32> + '_ {
+        self.instances.iter().map(|i| i.object)
+    }
+}
+
+/// What an episode asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Goal {
+    /// ImageNav: reach the place where the goal image was taken.
+    Image {
+        /// Goal position `[x, z]`.
+        position: [f32; 2],
+        /// Goal heading, radians.
+        heading: f32,
+    },
+    /// ObjectNav: find an object.
+    Object(ObjectGoal),
+}
+
+/// One episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    /// Episode id (unique within its scene).
+    pub episode_id: String,
+    /// Scene id.
+    pub scene_id: String,
+    /// Start position `[x, z]`.
+    pub start_position: [f32; 2],
+    /// Start heading, radians.
+    pub start_heading: f32,
+    /// The goal.
+    pub goal: Goal,
+    /// Geodesic start-to-goal distance, metres (SPL's shortest path).
+    pub geodesic_distance: f32,
+}
+
+impl Episode {
+    /// The goal points the distance field is built on.
+    pub fn goal_points(&self) -> Vec<Vec2> {
+        match &self.goal {
+            Goal::Image { position, .. } => vec![Vec2::from(*position)],
+            Goal::Object(g) => g.view_points().map(Vec2::from).collect(),
+        }
+    }
+
+    /// The success distance of this episode's task.
+    pub fn success_distance(&self) -> f32 {
+        match self.goal {
+            Goal::Image { .. } => IMAGENAV_SUCCESS_DISTANCE,
+            Goal::Object(_) => OBJECTNAV_SUCCESS_DISTANCE,
+        }
+    }
+
+    /// The task's name: "imagenav" or "objectnav".
+    pub fn task_name(&self) -> &'static str {
+        match self.goal {
+            Goal::Image { .. } => "imagenav",
+            Goal::Object(_) => "objectnav",
+        }
+    }
+
+    /// The goal's text (ObjectNav) or a description (ImageNav).
+    pub fn goal_text(&self) -> String {
+        match &self.goal {
+            Goal::Image { position, .. } => {
+                format!("image goal at [{:.2}, {:.2}]", position[0], position[1])
+            }
+            Goal::Object(g) => g.text.clone(),
+        }
+    }
+}
+
+/// An observation.
+#[derive(Debug, Clone, Default)]
+pub struct Observation {
+    /// The rendered view (empty buffers when rendering is off).
+    pub frame: Frame,
+    /// Agent position `[x, y, z]` (y = 0 on the floor).
+    pub position: [f32; 3],
+    /// Agent rotation, unit quaternion `[x, y, z, w]`.
+    pub rotation: [f32; 4],
+    /// Agent heading, radians.
+    pub heading: f32,
+}
+
+/// What a step reports besides the observation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepInfo {
+    /// Geodesic distance to the goal.
+    pub distance_to_goal: f32,
+    /// Angle between the agent's and the goal's headings (ImageNav; 0 for ObjectNav), radians.
+    pub angle_to_goal: f32,
+    /// Success (only true on the STOP that ends a successful episode).
+    pub success: bool,
+    /// ImageNav angle success.
+    pub angle_success: bool,
+    /// SPL so far (final at the end).
+    pub spl: f32,
+    /// SoftSPL so far.
+    pub soft_spl: f32,
+    /// This step's motion hit an obstacle.
+    pub collided: bool,
+    /// Collisions so far.
+    pub collisions: u32,
+    /// Actions taken so far.
+    pub num_steps: u32,
+    /// Path length walked so far, metres.
+    pub path_length: f32,
+    /// The room the agent is in.
+    pub room: Option<RoomType>,
+    /// Fraction of the image showing a qualifying goal instance (ObjectNav, when rendering).
+    pub goal_visible: Option<f32>,
+    /// The reward's terms.
+    pub reward_terms: RewardTerms,
+}
+
+/// The result of a step.
+#[derive(Debug, Clone)]
+pub struct StepResult {
+    /// The new observation.
+    pub observation: Observation,
+    /// The reward.
+    pub reward: f32,
+    /// True when the episode has ended (STOP or the step limit).
+    pub done: bool,
+    /// Metrics and diagnostics.
+    pub info: StepInfo,
+}
+
+/// Errors from using the environment.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// The episode is for another scene.
+    #[error("episode {episode} is for scene {episode_scene}, but this environment holds {scene}")]
+    WrongScene {
+        /// The episode id.
+        episode: String,
+        /// Its scene.
+        episode_scene: String,
+        /// The environment's scene.
+        scene: String,
+    },
+    /// The episode starts off the navigable area.
+    #[error(
+        "episode {episode}: start [{x:.2}, {z:.2}] is not on the navigable area for radius {radius} m"
+    )]
+    StartNotNavigable {
+        /// The episode id.
+        episode: String,
+        /// Start x.
+        x: f32,
+        /// Start z.
+        z: f32,
+        /// The agent radius.
+        radius: f32,
+    },
+    /// `step` without a running episode.
+    #[error("step() called before reset() or after the episode ended")]
+    NotRunning,
+}
+
+/// The environment: one scene, one agent configuration.
+pub struct Env {
+    geo: Arc<SceneGeometry>,
+    config: AgentConfig,
+    nav: NavGrid,
+    collider: Collider,
+    renderer: Renderer,
+    outputs: Option<Outputs>,
+    /// Step limit.
+    pub max_steps: u32,
+    reward_kind: Option<RewardKind>,
+    episode: Option<Episode>,
+    field: Option<DistanceField>,
+    state: AgentState,
+    info: Option<StepInfo>,
+    running: bool,
+    goal_ids: Vec<u16>,
+}
+
+impl Env {
+    /// An environment over `geo` for an agent of `config`, rendering `outputs` (None: no images).
+    pub fn new(geo: Arc<SceneGeometry>, config: AgentConfig, outputs: Option<Outputs>) -> Self {
+        let nav = NavGrid::new(&geo, config.radius, config.height);
+        let collider = Collider::new(&geo, config.radius, config.height);
+        Self {
+            geo,
+            config,
+            nav,
+            collider,
+            renderer: Renderer::new(),
+            outputs,
+            max_steps: MAX_STEPS,
+            reward_kind: None,
+            episode: None,
+            field: None,
+            state: AgentState {
+                position: Vec2::ZERO,
+                heading: 0.0,
+            },
+            info: None,
+            running: false,
+            goal_ids: Vec::new(),
+        }
+    }
+
+    /// The scene.
+    pub fn geometry(&self) -> &Arc<SceneGeometry> {
+        &self.geo
+    }
+
+    /// The navigable area for this agent.
+    pub fn nav(&self) -> &NavGrid {
+        &self.nav
+    }
+
+    /// The agent configuration.
+    pub fn config(&self) -> &AgentConfig {
+        &self.config
+    }
+
+    /// The current agent state.
+    pub fn state(&self) -> AgentState {
+        self.state
+    }
+
+    /// The running episode's distance field.
+    pub fn distance_field(&self) -> Option<&DistanceField> {
+        self.field.as_ref()
+    }
+
+    /// Overrides the reward (default: ZSON's for ImageNav, Habitat's ObjectNav reward for ObjectNav).
+    pub fn set_reward(&mut self, kind: RewardKind) {
+        self.reward_kind = Some(kind);
+    }
+
+    /// Which images to render (None: none, for speed).
+    pub fn set_outputs(&mut self, outputs: Option<Outputs>) {
+        self.outputs = outputs;
+    }
+
+    /// Starts an episode.
+    pub fn reset(&mut self, episode: &Episode) -> Result<Observation, EnvError> {
+        if episode.scene_id != self.geo.scene.id {
+            return Err(EnvError::WrongScene {
+                episode: episode.episode_id.clone(),
+                episode_scene: episode.scene_id.clone(),
+                scene: self.geo.scene.id.clone(),
+            });
+        }
+        let start = Vec2::from(episode.start_position);
+        if !self.nav.is_navigable(start) {
+            return Err(EnvError::StartNotNavigable {
+                episode: episode.episode_id.clone(),
+                x: start.x,
+                z: start.y,
+                radius: self.config.radius,
+            });
+        }
+        let reuse = self
+            .episode
+            .as_ref()
+            .is_some_and(|e| e.goal_points() == episode.goal_points());
+        if !reuse {
+            self.field = Some(DistanceField::new(&self.nav, &episode.goal_points()));
+        }
+        self.goal_ids = match &episode.goal {
+            Goal::Object(g) => g
+                .object_ids()
+                .map(|i| self.geo.object_semantic_id(i as usize))
+                .collect(),
+            Goal::Image { .. } => Vec::new(),
+        };
+        self.state = AgentState {
+            position: start,
+            heading: episode.start_heading,
+        };
+        self.episode = Some(episode.clone());
+        self.running = true;
+        let obs = self.observe();
+        let d = self.distance();
+        self.info = Some(StepInfo {
+            distance_to_goal: d,
+            angle_to_goal: self.angle(),
+            success: false,
+            angle_success: false,
+            spl: 0.0,
+            soft_spl: 0.0,
+            collided: false,
+            collisions: 0,
+            num_steps: 0,
+            path_length: 0.0,
+            room: self.room(),
+            goal_visible: self.goal_visible(&obs.frame),
+            reward_terms: RewardTerms::default(),
+        });
+        Ok(obs)
+    }
+
+    /// The info of the latest reset or step.
+    pub fn info(&self) -> Option<&StepInfo> {
+        self.info.as_ref()
+    }
+
+    /// The running episode.
+    pub fn episode(&self) -> Option<&Episode> {
+        self.episode.as_ref()
+    }
+
+    fn distance(&self) -> f32 {
+        self.field.as_ref().map_or(f32::INFINITY, |f| {
+            f.distance(&self.nav, self.state.position)
+        })
+    }
+
+    fn angle(&self) -> f32 {
+        match self.episode.as_ref().map(|e| &e.goal) {
+            Some(Goal::Image { heading, .. }) => wrap_angle(self.state.heading - heading).abs(),
+            _ => 0.0,
+        }
+    }
+
+    fn room(&self) -> Option<RoomType> {
+        self.geo
+            .room_at(self.state.position)
+            .map(|r| self.geo.room_type(r))
+    }
+
+    fn goal_visible(&self, frame: &Frame) -> Option<f32> {
+        if frame.semantic.is_empty() || self.goal_ids.is_empty() {
+            return None;
+        }
+        let n = frame
+            .semantic
+            .iter()
+            .filter(|id| self.goal_ids.contains(id))
+            .count();
+        Some(n as f32 / frame.semantic.len() as f32)
+    }
+
+    /// Renders the current view (following the environment's outputs).
+    pub fn observe(&mut self) -> Observation {
+        let mut frame = Frame::default();
+        if let Some(outputs) = self.outputs {
+            self.renderer.render(
+                &self.geo,
+                &self.config.camera,
+                self.state.position,
+                self.state.heading,
+                outputs,
+                &mut frame,
+            );
+        }
+        Observation {
+            frame,
+            position: [self.state.position.x, 0.0, self.state.position.y],
+            rotation: crate::geom::heading_quaternion(self.state.heading),
+            heading: self.state.heading,
+        }
+    }
+
+    /// Takes an action.
+    pub fn step(&mut self, action: Action) -> Result<StepResult, EnvError> {
+        if !self.running {
+            return Err(EnvError::NotRunning);
+        }
+        let (Some(prev), Some(ep)) = (self.info.clone(), self.episode.as_ref()) else {
+            return Err(EnvError::NotRunning);
+        };
+        let success_distance = ep.success_distance();
+        let shortest = ep.geodesic_distance;
+        let is_image = matches!(ep.goal, Goal::Image { .. });
+        let reward_kind = self.reward_kind.unwrap_or(if is_image {
+            RewardKind::Zson {
+                angle_radius: IMAGENAV_SUCCESS_DISTANCE,
+            }
+        } else {
+            RewardKind::ObjectNav
+        });
+        let before = self.state;
+        let moved = self.collider.apply(
+            before,
+            action,
+            self.config.forward_step,
+            self.config.turn_deg.to_radians(),
+            self.config.allow_sliding,
+        );
+        self.state = moved.state;
+        let num_steps = prev.num_steps + 1;
+        let path_length = prev.path_length + (moved.state.position - before.position).length();
+        let distance = self.distance();
+        let angle = self.angle();
+        let stop = action == Action::Stop;
+        let success = stop && distance <= success_distance;
+        let angle_success = success && is_image && angle <= IMAGENAV_SUCCESS_ANGLE_DEG.to_radians();
+        let done = stop || num_steps >= self.max_steps;
+        let terms = reward_kind.terms(&RewardInput {
+            success,
+            angle_success,
+            distance: (prev.distance_to_goal, distance),
+            angle: (prev.angle_to_goal, angle),
+        });
+        let obs = self.observe();
+        let info = StepInfo {
+            distance_to_goal: distance,
+            angle_to_goal: angle,
+            success,
+            angle_success,
+            spl: metrics::spl(success, shortest, path_length),
+            soft_spl: metrics::soft_spl(distance, shortest, shortest, path_length),
+            collided: moved.collided,
+            collisions: prev.collisions + u32::from(moved.collided),
+            num_steps,
+            path_length,
+            room: self.room(),
+            goal_visible: self.goal_visible(&obs.frame),
+            reward_terms: terms,
+        };
+        self.info = Some(info.clone());
+        self.running = !done;
+        Ok(StepResult {
+            observation: obs,
+            reward: terms.total(),
+            done,
+            info,
+        })
+    }
+
+    /// The action the shortest-path follower takes from the current state: STOP inside the success
+    /// area, else turn towards the next waypoint until within half a turn of it, then forward
+    /// (turning instead when forward would collide).
+    pub fn oracle_action(&self) -> Action {
+        let (Some(ep), Some(field)) = (self.episode.as_ref(), self.field.as_ref()) else {
+            return Action::Stop;
+        };
+        let p = self.state.position;
+        let d = field.distance(&self.nav, p);
+        let sd = ep.success_distance();
+        // ObjectNav's radius is tighter than one step: aim at the nearest view point's own
+        // distance, and stop when inside.
+        if d <= sd * 0.999 {
+            if let Goal::Image { heading, .. } = ep.goal {
+                // Also face the goal heading (angle success) before stopping.
+                let diff = wrap_angle(heading - self.state.heading);
+                let half = self.config.turn_deg.to_radians() * 0.5;
+                if diff.abs() > half {
+                    return if diff > 0.0 {
+                        Action::TurnLeft
+                    } else {
+                        Action::TurnRight
+                    };
+                }
+            }
+            return Action::Stop;
+        }
+        // Greedy over the 12 headings one forward step can take: the one whose step ends nearest
+        // the goal (geodesically), preferring fewer turns; turn towards it, or step when it is ahead.
+        let turn = self.config.turn_deg.to_radians();
+        let n = (std::f32::consts::TAU / turn).round().max(1.0) as i32;
+        let step = self.config.forward_step;
+        let mut best = (f32::INFINITY, 0i32);
+        for k in 0..n {
+            let signed = if k <= n / 2 { k } else { k - n };
+            let h = self.state.heading + signed as f32 * turn;
+            let (end, _) = self.collider.sweep(p, heading_forward(h) * step);
+            let score = field.distance(&self.nav, end) + 0.01 * signed.abs() as f32;
+            if score < best.0 {
+                best = (score, signed);
+            }
+        }
+        match best.1 {
+            0 => Action::MoveForward,
+            k if k > 0 => Action::TurnLeft,
+            _ => Action::TurnRight,
+        }
+    }
+}
+
+/// The heading of a quaternion, for datasets that store rotations.
+pub fn rotation_heading(q: [f32; 4]) -> f32 {
+    quaternion_heading(q)
+}

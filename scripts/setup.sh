@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Prepares zson's Python side, idempotently: a project-local environment holding libtorch (from
+# PyPI's torch wheel, for tch) and the real readers the tests check our files with.
+# A no-op when the environment already matches scripts/requirements.txt.
+#
+#   ZSON_VENV   where the environment lives (default: <repo>/.venv)
+#   LIBTORCH    a libtorch you already have: then torch is not installed and tch uses yours
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${ZSON_VENV:-$root/.venv}"
+req="$root/scripts/requirements.txt"
+stamp="$venv/.zson-setup"
+
+want="$(cat "$req"; echo "LIBTORCH=${LIBTORCH:-}")"
+if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" && -x "$venv/bin/python" ]]; then
+  exit 0
+fi
+
+python="${PYTHON:-python3}"
+command -v "$python" >/dev/null || { echo "setup: $python not found; zson needs python3 (3.10+)" >&2; exit 1; }
+echo "setup: preparing the Python environment in $venv (first time only; torch is a large download)" >&2
+[[ -x "$venv/bin/python" ]] || "$python" -m venv "$venv"
+reqs=("$req")
+if [[ -n "${LIBTORCH:-}" ]]; then
+  # Keep the user's libtorch: install everything but torch.
+  grep -v '^torch==' "$req" > "$venv/requirements-no-torch.txt"
+  reqs=("$venv/requirements-no-torch.txt")
+fi
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "${reqs[0]}"
+printf '%s' "$want" > "$stamp"
+echo "setup: done" >&2

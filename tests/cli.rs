@@ -1,0 +1,228 @@
+//! End to end: the programs run as a user runs them, and their files open in their own readers.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use zson_record::tools::PythonEnv;
+
+fn run(bin: &str, args: &[&str]) -> Output {
+    Command::new(bin)
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
+const GEN: &str = env!("CARGO_BIN_EXE_zson-gen");
+
+#[test]
+fn eval_help_lists_its_options() {
+    let o = run(EVAL, &["--help"]);
+    assert!(o.status.success());
+    let t = text(&o);
+    for opt in [
+        "--record",
+        "--agent",
+        "--episodes",
+        "--split",
+        "--config",
+        "--seed",
+        "--dataset",
+        "--task",
+        "--max-steps",
+        "--out",
+    ] {
+        assert!(t.contains(opt), "--help lacks {opt}:\n{t}");
+    }
+}
+
+fn verify_rrd(path: &Path) {
+    let env = PythonEnv::locate();
+    let mut cmd = env.rerun().expect("rerun CLI");
+    cmd.args(["rrd", "verify"]).arg(path);
+    let (ok, out, err) = PythonEnv::run(cmd, "rerun").expect("rerun runs");
+    assert!(
+        ok,
+        "rerun rrd verify refused {}:\n{out}\n{err}",
+        path.display()
+    );
+}
+
+#[test]
+fn oracle_objectnav_run_records_and_succeeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("demo.rrd");
+    let o = run(
+        EVAL,
+        &[
+            "--episodes",
+            "3",
+            "--agent",
+            "oracle",
+            "--record",
+            rrd.to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("overall") && t.contains("SPL"), "{t}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["episodes"], 3);
+    assert_eq!(
+        summary["overall"]["success"], 1.0,
+        "the oracle always succeeds: {summary}"
+    );
+    assert!(summary["overall"]["spl"].as_f64().unwrap() > 0.8);
+    verify_rrd(&rrd);
+}
+
+#[test]
+fn random_agent_at_configuration_a_imagenav() {
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("a.rrd");
+    let o = run(
+        EVAL,
+        &[
+            "--task",
+            "imagenav",
+            "--config",
+            "A",
+            "--episodes",
+            "2",
+            "--agent",
+            "random",
+            "--max-steps",
+            "40",
+            "--record",
+            rrd.to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["config"], "A");
+    assert_eq!(summary["task"], "imagenav");
+    verify_rrd(&rrd);
+}
+
+#[test]
+fn bad_flags_fail_clearly_before_any_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    for (args, needle) in [
+        (vec!["--agent", "nope"], "--agent nope"),
+        (vec!["--split", "dev"], "--split dev"),
+        (vec!["--config", "C"], "--config C"),
+        (vec!["--task", "pointnav"], "--task pointnav"),
+        (vec!["--record", "out.mcap"], "--record out.mcap"),
+        (
+            vec!["--dataset", "/nonexistent/x.json.gz"],
+            "--dataset /nonexistent/x.json.gz",
+        ),
+        (vec!["--episodes", "0"], "--episodes 0"),
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", out]);
+        let o = run(EVAL, &a);
+        assert!(!o.status.success(), "{args:?} should fail");
+        let t = text(&o);
+        assert!(
+            t.contains(needle) && !t.contains("panicked"),
+            "{args:?}: {t}"
+        );
+    }
+    // An unwritable recording path: refused, and no summary left behind.
+    let o = run(
+        EVAL,
+        &[
+            "--episodes",
+            "1",
+            "--record",
+            "/proc/zson/x.rrd",
+            "--out",
+            out,
+        ],
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("/proc/zson/x.rrd"), "{}", text(&o));
+    assert!(!dir.path().join("summary.json").exists());
+}
+
+#[test]
+fn gen_writes_a_dataset_that_eval_runs_and_a_scene_with_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("val.json.gz");
+    let o = run(
+        GEN,
+        &[
+            "objectnav",
+            "--split",
+            "val",
+            "--per-scene",
+            "1",
+            "--seed",
+            "3",
+            "--out",
+            data.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(
+        EVAL,
+        &[
+            "--dataset",
+            data.to_str().unwrap(),
+            "--episodes",
+            "2",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("val.json.gz"));
+
+    let (json, png, rgb) = (
+        dir.path().join("s.json"),
+        dir.path().join("map.png"),
+        dir.path().join("ego.png"),
+    );
+    let o = run(
+        GEN,
+        &[
+            "scene",
+            "--split",
+            "val",
+            "--index",
+            "4",
+            "--json",
+            json.to_str().unwrap(),
+            "--png",
+            png.to_str().unwrap(),
+            "--rgb",
+            rgb.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let scene = zson_sim::scene::Scene::load(&json).unwrap();
+    assert_eq!(scene.id, "synth/val/4");
+    for p in [&png, &rgb] {
+        assert!(image::open(p).is_ok(), "{} is a picture", p.display());
+    }
+    let o = run(GEN, &["scene", "--split", "val", "--index", "20"]);
+    assert!(!o.status.success() && text(&o).contains("--index 20"));
+}
