@@ -285,7 +285,18 @@ pub fn run(
                         focal: cam.focal(),
                         mount_height: cam.mount_height,
                     },
-                    shortest_path: Vec::new(),
+                    shortest_path: env
+                        .distance_field()
+                        .map(|f| {
+                            f.shortest_path(
+                                env.nav(),
+                                zson_sim::geom::Vec2::from(ep.start_position),
+                            )
+                        })
+                        .unwrap_or_default()
+                        .iter()
+                        .map(|p| [p.x, 0.0, p.y])
+                        .collect(),
                     goal_embedding: None,
                     boxes: boxes.clone(),
                     map: map_img.clone(),

@@ -452,16 +452,36 @@ impl DistanceField {
 
     /// Geodesic distance from `p` to the nearest goal (infinite when unreachable or off the area).
     pub fn distance(&self, grid: &NavGrid, p: Vec2) -> f32 {
-        self.best(grid, p).map_or(f32::INFINITY, |(d, _)| d)
+        self.best(grid, p, f32::INFINITY)
+            .map_or(f32::INFINITY, |(d, _)| d)
     }
 
-    /// The next waypoint on the shortest path from `p`: the anchor `p`'s cell sees, which is a goal
-    /// or an obstacle corner.
-    pub fn waypoint(&self, grid: &NavGrid, p: Vec2) -> Option<Vec2> {
-        self.best(grid, p).map(|(_, a)| self.anchors[a as usize].0)
+    /// The shortest path from `from` to the nearest goal: `from`, the obstacle corners it bends
+    /// at, and the goal. Empty when the goal cannot be reached. Each point is the anchor the
+    /// previous one sees; anchors' distances fall strictly, so the walk ends.
+    pub fn shortest_path(&self, grid: &NavGrid, from: Vec2) -> Vec<Vec2> {
+        let Some((_, mut a)) = self.best(grid, from, f32::INFINITY) else {
+            return Vec::new();
+        };
+        let mut path = vec![from];
+        for _ in 0..self.anchors.len() + 1 {
+            let (pos, d) = self.anchors[a as usize];
+            path.push(pos);
+            if d <= 0.0 {
+                break;
+            }
+            // The next anchor: the best one seen from here that is strictly nearer the goal.
+            match self.best(grid, pos, d) {
+                Some((_, next)) => a = next,
+                None => break,
+            }
+        }
+        path
     }
 
-    fn best(&self, grid: &NavGrid, p: Vec2) -> Option<(f32, u32)> {
+    /// The best (distance, anchor) for `p` among the anchors of the cells around it whose own
+    /// distance is below `below`.
+    fn best(&self, grid: &NavGrid, p: Vec2, below: f32) -> Option<(f32, u32)> {
         let x = ((p.x - grid.origin.x) / NAV_RES).floor() as isize;
         let z = ((p.y - grid.origin.y) / NAV_RES).floor() as isize;
         let mut best: Option<(f32, u32)> = None;
@@ -481,6 +501,9 @@ impl DistanceField {
                     continue;
                 }
                 let (ap, ad) = self.anchors[a as usize];
+                if ad >= below {
+                    continue;
+                }
                 let d = ad + (p - ap).length();
                 // The centre cell is trusted; neighbours only when they see p.
                 if (!centre_free
@@ -633,6 +656,37 @@ mod tests {
                 "the doorway is passable at radius {r}"
             );
         }
+    }
+
+    #[test]
+    fn shortest_path_bends_at_the_wall_end_and_matches_the_distance() {
+        let g = scene(
+            vec![room([0.0, 0.0], [10.0, 8.0])],
+            vec![],
+            vec![FreeWall {
+                from: [5.0, 0.0],
+                to: [5.0, 6.0],
+            }],
+        );
+        let nav = NavGrid::new(&g, 0.1, 1.5);
+        let (a, b) = (Vec2::new(2.0, 3.0), Vec2::new(8.0, 3.0));
+        let f = DistanceField::new(&nav, &[b]);
+        let path = f.shortest_path(&nav, a);
+        assert_eq!(path.first(), Some(&a));
+        assert_eq!(path.last(), Some(&b));
+        let len: f32 = path.windows(2).map(|w| (w[1] - w[0]).length()).sum();
+        assert!(
+            rel_err(len, f.distance(&nav, a)) < 1e-3,
+            "{len} vs {}",
+            f.distance(&nav, a)
+        );
+        // It goes over the wall's end, never through the wall.
+        assert!(path.iter().any(|p| p.y > 6.0));
+        for p in &path {
+            assert!(nav.is_navigable(*p), "{p:?} is off the navigable area");
+        }
+        let unreachable = DistanceField::new(&nav, &[Vec2::new(-30.0, 3.0)]);
+        assert!(unreachable.shortest_path(&nav, a).is_empty());
     }
 
     #[test]

@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use crate::category::Category;
 use crate::config::AgentConfig;
-use crate::geom::{Vec2, heading_forward, quaternion_heading, wrap_angle};
+use crate::geom::{Vec2, heading_forward, wrap_angle};
 use crate::geometry::SceneGeometry;
 use crate::metrics;
 use crate::motion::{Action, AgentState, Collider};
@@ -486,9 +486,9 @@ impl Env {
         })
     }
 
-    /// The action the shortest-path follower takes from the current state: STOP inside the success
-    /// area, else turn towards the next waypoint until within half a turn of it, then forward
-    /// (turning instead when forward would collide).
+    /// The action the shortest-path follower takes from the current state: inside the success area
+    /// STOP (for ImageNav after turning to the goal heading); else the first action towards the
+    /// heading, of the 12 one step can take, whose step ends geodesically nearest the goal.
     pub fn oracle_action(&self) -> Action {
         let (Some(ep), Some(field)) = (self.episode.as_ref(), self.field.as_ref()) else {
             return Action::Stop;
@@ -534,9 +534,4 @@ impl Env {
             _ => Action::TurnRight,
         }
     }
-}
-
-/// The heading of a quaternion, for datasets that store rotations.
-pub fn rotation_heading(q: [f32; 4]) -> f32 {
-    quaternion_heading(q)
 }
