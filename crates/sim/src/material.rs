@@ -81,13 +81,17 @@ impl Material {
         Self::sample_texels(tile, u * k, v * k)
     }
 
-    /// Samples the tile at texel coordinates, wrapping with a power-of-two mask. Truncation, not
-    /// `floor` (a library call on baseline x86-64), shifts texels by one only left of 0.
+    /// Samples the tile at texel coordinates (nearest texel), wrapping with a power-of-two mask.
+    ///
+    /// Adding 1.5·2²³ leaves round(x) in the low mantissa bits of an f32 for |x| < 2²², so the
+    /// texel index is two instructions with no float-to-int conversion; any input, even NaN,
+    /// gives an index inside the tile.
     #[inline]
     pub fn sample_texels(tile: &[u8], tu: f32, tv: f32) -> u8 {
-        const MASK: i32 = TILE as i32 - 1;
-        let iu = ((tu as i32) & MASK) as usize;
-        let iv = ((tv as i32) & MASK) as usize;
+        const MAGIC: f32 = 12_582_912.0;
+        const MASK: u32 = TILE as u32 - 1;
+        let iu = ((tu + MAGIC).to_bits() & MASK) as usize;
+        let iv = ((tv + MAGIC).to_bits() & MASK) as usize;
         tile[iv * TILE + iu]
     }
 
@@ -215,6 +219,24 @@ mod tests {
             assert!(hi > lo + 20, "{m:?} has no visible texture");
         }
         assert!(Material::Plain.tile().iter().all(|&v| v == 255));
+    }
+
+    #[test]
+    fn texel_indices_round_and_wrap() {
+        let t = Material::Tiles.tile();
+        for (u, v) in [
+            (0.2f32, 0.3f32),
+            (5.0, 63.4),
+            (64.0, 1.0),
+            (-1.0, -64.0),
+            (1000.6, -3.4),
+        ] {
+            let want = t[(v.round() as i64).rem_euclid(64) as usize * TILE
+                + (u.round() as i64).rem_euclid(64) as usize];
+            assert_eq!(Material::sample_texels(t, u, v), want, "({u}, {v})");
+        }
+        // Garbage in, an index inside the tile out.
+        let _ = Material::sample_texels(t, f32::NAN, f32::INFINITY);
     }
 
     #[test]
