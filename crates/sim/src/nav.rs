@@ -582,18 +582,23 @@ mod tests {
         }
     }
 
-    /// A wall from (5, 0) to (5, 6) in a 10×8 room: from (2, 3) to (8, 3) the path rounds the wall
-    /// end at (5, 6), kept `r + t/2` away from it.
-    #[test]
-    fn around_a_wall_end_within_one_percent() {
-        let g = scene(
+    /// A 10×8 room with a free-standing wall from (5, 0) to (5, 6).
+    fn wall_end_scene() -> SceneGeometry {
+        scene(
             vec![room([0.0, 0.0], [10.0, 8.0])],
             vec![],
             vec![FreeWall {
                 from: [5.0, 0.0],
                 to: [5.0, 6.0],
             }],
-        );
+        )
+    }
+
+    /// In [`wall_end_scene`], the path from (2, 3) to (8, 3) rounds the wall end at (5, 6), kept
+    /// `r + t/2` away from it.
+    #[test]
+    fn around_a_wall_end_within_one_percent() {
+        let g = wall_end_scene();
         let r = 0.1;
         let nav = NavGrid::new(&g, r, 1.5);
         let (a, b) = (Vec2::new(2.0, 3.0), Vec2::new(8.0, 3.0));
@@ -660,14 +665,7 @@ mod tests {
 
     #[test]
     fn shortest_path_bends_at_the_wall_end_and_matches_the_distance() {
-        let g = scene(
-            vec![room([0.0, 0.0], [10.0, 8.0])],
-            vec![],
-            vec![FreeWall {
-                from: [5.0, 0.0],
-                to: [5.0, 6.0],
-            }],
-        );
+        let g = wall_end_scene();
         let nav = NavGrid::new(&g, 0.1, 1.5);
         let (a, b) = (Vec2::new(2.0, 3.0), Vec2::new(8.0, 3.0));
         let f = DistanceField::new(&nav, &[b]);
