@@ -1,27 +1,44 @@
-//! The evaluation loop: episodes of a split, an agent, and the recorders.
+//! The evaluation loop: the episodes of a run, an agent, and the recorders.
+//!
+//! Episodes run on worker threads; each yields a whole [`EpisodeRecord`], and the sinks receive
+//! them in episode order, so every file is the same whatever the thread count. A window bounds
+//! how far workers run ahead of the writer, so memory stays flat however many episodes there are.
 
-use std::path::PathBuf;
-use std::sync::Arc;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, mpsc};
 
 use anyhow::{Context, Result, bail};
 use zson_agent::policy::{self, Policy};
+use zson_record::mcap_writer::McapWriter;
 use zson_record::rrd::RrdWriter;
 use zson_record::schema::{
-    CameraInfo, EpisodeOutcome, EpisodeStart, ImageData, SceneBox, StepRecord,
+    CameraInfo, EpisodeOutcome, EpisodeRecord, EpisodeStart, ImageData, SceneBox, StepRecord,
 };
+use zson_record::table::{self, EpisodeRow};
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::{Dataset, TaskKind};
 use zson_sim::episodes::{imagenav_episodes, objectnav_episodes};
 use zson_sim::generator::{SceneGenerator, Split};
+use zson_sim::geom::{Vec2, heading_quaternion};
 use zson_sim::geometry::{SceneGeometry, Surface};
 use zson_sim::map::{MapStyle, TopDownMap};
 use zson_sim::nav::NavGrid;
-use zson_sim::render::{Frame, Outputs};
+use zson_sim::render::{Frame, Outputs, goal_views};
 use zson_sim::rng::seed_for;
-use zson_sim::task::{Env, Episode, Goal, StepInfo};
+use zson_sim::task::{Env, Episode, Goal, Observation, StepInfo};
 
-/// What to evaluate.
+use crate::resume;
+
+/// The application id of every recording zson-eval writes.
+pub const APPLICATION_ID: &str = "zson_eval";
+
+/// The episode table's file name inside `--out`.
+pub const TABLE_FILE: &str = "episodes.parquet";
+
+/// What to evaluate and where to write it.
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
     /// Episodes from a dataset file instead of generated ones.
@@ -40,26 +57,66 @@ pub struct EvalOptions {
     pub seed: u64,
     /// Step limit.
     pub max_steps: u32,
-    /// Write a rerun recording here.
-    pub record: Option<PathBuf>,
-    /// JPEG quality of recorded RGB (1–100).
-    pub jpeg_quality: u8,
     /// Goal categories to draw from.
     pub categories: Vec<Category>,
+    /// Worker threads.
+    pub threads: usize,
+    /// Run only shard `k` of `n` (0-based): a contiguous block of the episode list.
+    pub shard: Option<(usize, usize)>,
+    /// Continue an interrupted run from its files.
+    pub resume: bool,
+    /// Write a rerun recording here.
+    pub record: Option<PathBuf>,
+    /// Write an MCAP recording here.
+    pub mcap: Option<PathBuf>,
+    /// Folder of `episodes.parquet` (and the program's `summary.json`).
+    pub out: Option<PathBuf>,
+    /// JPEG quality of recorded RGB (1–100).
+    pub jpeg_quality: u8,
+    /// Record raw RGB instead of JPEG.
+    pub raw_rgb: bool,
+    /// Record depth images.
+    pub depth: bool,
 }
 
-/// One finished episode.
+impl EvalOptions {
+    /// Whether any sink needs images.
+    pub fn records_images(&self) -> bool {
+        self.record.is_some() || self.mcap.is_some()
+    }
+
+    /// Path of the episode table, when there is an output folder.
+    pub fn table_path(&self) -> Option<PathBuf> {
+        self.out.as_ref().map(|d| d.join(TABLE_FILE))
+    }
+}
+
+/// One finished episode, as the progress callback and the summary see it.
 #[derive(Debug, Clone)]
 pub struct EpisodeResult {
+    /// Position in the run.
+    pub run_index: usize,
     /// Its goal category (for grouping).
     pub category: String,
     /// Its outcome.
     pub outcome: EpisodeOutcome,
 }
 
-/// The episodes of a run, grouped by house, in order.
-pub fn plan(opts: &EvalOptions) -> Result<Vec<(Arc<SceneGeometry>, Vec<Episode>)>> {
+/// An episode of the plan with its house.
+#[derive(Debug, Clone)]
+pub struct Planned {
+    /// Position in the whole (unsharded) run.
+    pub run_index: usize,
+    /// The house.
+    pub geo: Arc<SceneGeometry>,
+    /// The episode.
+    pub episode: Episode,
+}
+
+/// The episodes of a run in order (after sharding).
+pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
     let generator = SceneGenerator::new();
+    let mut all: Vec<(Arc<SceneGeometry>, Episode)> = Vec::new();
     if let Some(path) = &opts.dataset {
         let d = Dataset::load(path, &generator)
             .with_context(|| format!("--dataset {}", path.display()))?;
@@ -72,51 +129,68 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<(Arc<SceneGeometry>, Vec<Episode>)
                 d.config
             );
         }
-        let mut out: Vec<(Arc<SceneGeometry>, Vec<Episode>)> = Vec::new();
+        let mut geo: Option<Arc<SceneGeometry>> = None;
         for e in d.episodes.into_iter().take(opts.episodes) {
-            match out.last_mut() {
-                Some((geo, eps)) if geo.scene.id == e.scene_id => eps.push(e),
+            let g = match &geo {
+                Some(g) if g.scene.id == e.scene_id => g.clone(),
                 _ => {
                     let scene = generator
                         .from_scene_id(&e.scene_id)
                         .with_context(|| format!("unknown scene {}", e.scene_id))??;
-                    out.push((Arc::new(SceneGeometry::new(scene)?), vec![e]));
+                    let g = Arc::new(SceneGeometry::new(scene)?);
+                    geo = Some(g.clone());
+                    g
                 }
-            }
+            };
+            all.push((g, e));
         }
-        return Ok(out);
-    }
-    let houses = opts.split.len();
-    let per_house = opts.episodes.div_ceil(houses).max(1);
-    let mut left = opts.episodes;
-    let mut out = Vec::new();
-    for i in 0..houses {
-        if left == 0 {
-            break;
-        }
-        let scene = generator
-            .split_scene(opts.split, i)
-            .with_context(|| format!("generating house {i} of {}", opts.split.name()))?;
-        let geo = Arc::new(SceneGeometry::new(scene)?);
-        let nav = NavGrid::new(&geo, opts.config.radius, opts.config.height);
-        let mut eps = match opts.task {
-            TaskKind::ObjectNav => objectnav_episodes(
-                &geo,
-                &nav,
-                &opts.categories,
-                per_house.min(left),
-                opts.seed,
-                1.0,
-            ),
-            TaskKind::ImageNav => {
-                imagenav_episodes(&geo, &nav, per_house.min(left), opts.seed, 1.5, 10.0)
+    } else {
+        let houses = opts.split.len();
+        let per_house = opts.episodes.div_ceil(houses).max(1);
+        let mut left = opts.episodes;
+        for i in 0..houses {
+            if left == 0 {
+                break;
             }
-        };
-        eps.truncate(left);
-        left -= eps.len();
-        out.push((geo, eps));
+            let scene = generator
+                .split_scene(opts.split, i)
+                .with_context(|| format!("generating house {i} of {}", opts.split.name()))?;
+            let geo = Arc::new(SceneGeometry::new(scene)?);
+            let nav = NavGrid::new(&geo, opts.config.radius, opts.config.height);
+            let mut eps = match opts.task {
+                TaskKind::ObjectNav => objectnav_episodes(
+                    &geo,
+                    &nav,
+                    &opts.categories,
+                    per_house.min(left),
+                    opts.seed,
+                    1.0,
+                ),
+                TaskKind::ImageNav => {
+                    imagenav_episodes(&geo, &nav, per_house.min(left), opts.seed, 1.5, 10.0)
+                }
+            };
+            eps.truncate(left);
+            left -= eps.len();
+            all.extend(eps.into_iter().map(|e| (geo.clone(), e)));
+        }
     }
-    Ok(out)
+    let n = all.len();
+    let (lo, hi) = match opts.shard {
+        Some((k, of)) => (k * n / of, (k + 1) * n / of),
+        None => (0, n),
+    };
+    Ok(all
+        .into_iter()
+        .enumerate()
+        .skip(lo)
+        .take(hi - lo)
+        .map(|(run_index, (geo, episode))| Planned {
+            run_index,
+            geo,
+            episode,
+        })
+        .collect())
 }
 
 fn scene_boxes(geo: &SceneGeometry) -> Vec<SceneBox> {
@@ -142,15 +216,30 @@ fn scene_boxes(geo: &SceneGeometry) -> Vec<SceneBox> {
         .collect()
 }
 
-fn jpeg(frame: &Frame, quality: u8) -> Result<ImageData> {
+fn encode_rgb(frame: &Frame, opts: &EvalOptions) -> Result<ImageData> {
+    let (width, height) = (frame.width as u32, frame.height as u32);
+    if opts.raw_rgb {
+        return Ok(ImageData::Rgb {
+            width,
+            height,
+            pixels: frame.rgb.clone(),
+        });
+    }
     let mut bytes = Vec::new();
-    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality.clamp(1, 100));
-    let img = image::RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb.clone())
-        .context("frame size")?;
-    img.write_with_encoder(enc)?;
+    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(
+        &mut bytes,
+        opts.jpeg_quality.clamp(1, 100),
+    );
+    image::ImageEncoder::write_image(
+        enc,
+        &frame.rgb,
+        width,
+        height,
+        image::ExtendedColorType::Rgb8,
+    )?;
     Ok(ImageData::Jpeg {
-        width: frame.width as u32,
-        height: frame.height as u32,
+        width,
+        height,
         bytes,
     })
 }
@@ -158,14 +247,16 @@ fn jpeg(frame: &Frame, quality: u8) -> Result<ImageData> {
 fn step_record(
     ep: &Episode,
     step: u32,
-    obs: &zson_sim::task::Observation,
+    obs: &Observation,
     action: Option<u8>,
     reward: f32,
     info: &StepInfo,
     decision: Option<&policy::Decision>,
-) -> StepRecord {
+    opts: &EvalOptions,
+) -> Result<StepRecord> {
     let t = &info.reward_terms;
-    StepRecord {
+    let images = opts.records_images();
+    Ok(StepRecord {
         episode_id: ep.episode_id.clone(),
         step,
         position: obs.position,
@@ -190,8 +281,308 @@ fn step_record(
         goal_similarity: None,
         action_probs: decision.and_then(|d| d.probs),
         value: decision.and_then(|d| d.value),
-        rgb: None,
+        rgb: if images {
+            Some(encode_rgb(&obs.frame, opts)?)
+        } else {
+            None
+        },
+        depth: (images && opts.depth).then(|| ImageData::Depth {
+            width: obs.frame.width as u32,
+            height: obs.frame.height as u32,
+            metres: obs.frame.depth.clone(),
+        }),
+    })
+}
+
+/// What a worker keeps between episodes of the same house.
+struct HouseCache {
+    scene_id: String,
+    env: Env,
+    boxes: Vec<SceneBox>,
+    map: Option<ImageData>,
+}
+
+/// A worker: one agent, the last house's environment.
+struct Worker<'a> {
+    opts: &'a EvalOptions,
+    agent: Box<dyn Policy>,
+    house: Option<HouseCache>,
+}
+
+/// The worker's environment for `geo`'s house, built when the house changes.
+fn ensure_house<'h>(
+    cache: &'h mut Option<HouseCache>,
+    opts: &EvalOptions,
+    geo: &Arc<SceneGeometry>,
+) -> Result<&'h mut HouseCache> {
+    {
+        if cache.as_ref().map(|h| h.scene_id.as_str()) != Some(geo.scene.id.as_str()) {
+            let images = opts.records_images();
+            let outputs = Outputs {
+                rgb: images,
+                depth: images && opts.depth,
+                // Semantic pixels give the goal's visible fraction, recorded every step.
+                semantic: true,
+            };
+            let mut env = Env::new(geo.clone(), opts.config, Some(outputs));
+            env.max_steps = opts.max_steps;
+            let (boxes, map) = if images {
+                let m = TopDownMap::new(geo, Some(env.nav()), &MapStyle::default());
+                let mut png = Vec::new();
+                m.image
+                    .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+                (
+                    scene_boxes(geo),
+                    Some(ImageData::Png {
+                        width: m.image.width(),
+                        height: m.image.height(),
+                        bytes: png,
+                    }),
+                )
+            } else {
+                (Vec::new(), None)
+            };
+            *cache = Some(HouseCache {
+                scene_id: geo.scene.id.clone(),
+                env,
+                boxes,
+                map,
+            });
+        }
+        cache.as_mut().context("house cache")
     }
+}
+
+impl Worker<'_> {
+    /// Runs one episode to its end.
+    fn run(&mut self, p: &Planned) -> Result<EpisodeRecord> {
+        let opts = self.opts;
+        let ep = &p.episode;
+        let key = format!("{}/{}", ep.scene_id, ep.episode_id);
+        self.agent.reset(ep, seed_for(opts.seed, &key));
+        let agent_name = self.agent.name().to_string();
+        let images = opts.records_images();
+        let house = ensure_house(&mut self.house, opts, &p.geo)?;
+        let env = &mut house.env;
+        let mut obs = env.reset(ep)?;
+        let cam = opts.config.camera;
+        let (goal_position, goal_rotation, goal_image) = match &ep.goal {
+            Goal::Image { position, heading } => {
+                let img = if images {
+                    let views =
+                        goal_views(&p.geo, &cam, Vec2::from(*position), *heading, Outputs::RGB);
+                    Some(encode_rgb(&views[0], opts)?)
+                } else {
+                    None
+                };
+                (
+                    Some([position[0], 0.0, position[1]]),
+                    Some(heading_quaternion(*heading)),
+                    img,
+                )
+            }
+            Goal::Object(_) => (None, None, None),
+        };
+        let start = EpisodeStart {
+            scene_id: ep.scene_id.clone(),
+            episode_id: ep.episode_id.clone(),
+            task: ep.task_name().into(),
+            goal: ep.goal_text(),
+            goal_category: match &ep.goal {
+                Goal::Object(g) => Some(g.category.name().to_string()),
+                Goal::Image { .. } => None,
+            },
+            agent: agent_name,
+            checkpoint: None,
+            goal_encoder: None,
+            config: opts.config.name.into(),
+            seed: opts.seed,
+            start_position: obs.position,
+            start_rotation: obs.rotation,
+            geodesic_distance: ep.geodesic_distance,
+            goal_position,
+            goal_rotation,
+            goal_image,
+            camera: CameraInfo {
+                width: cam.width as u32,
+                height: cam.height as u32,
+                focal: cam.focal(),
+                mount_height: cam.mount_height,
+            },
+            shortest_path: env
+                .distance_field()
+                .map(|f| f.shortest_path(env.nav(), Vec2::from(ep.start_position)))
+                .unwrap_or_default()
+                .iter()
+                .map(|p| [p.x, 0.0, p.y])
+                .collect(),
+            goal_embedding: None,
+            boxes: house.boxes.clone(),
+            map: house.map.clone(),
+            map_origin: [p.geo.bounds.min.x, p.geo.bounds.min.y],
+            map_pixels_per_metre: MapStyle::default().pixels_per_metre,
+        };
+        let info = env.info().cloned().context("reset gave no info")?;
+        let mut steps = vec![step_record(ep, 0, &obs, None, 0.0, &info, None, opts)?];
+        let last = loop {
+            let decision = self.agent.act(&obs, env);
+            let r = env.step(decision.action)?;
+            steps.push(step_record(
+                ep,
+                r.info.num_steps,
+                &r.observation,
+                Some(decision.action.id()),
+                r.reward,
+                &r.info,
+                Some(&decision),
+                opts,
+            )?);
+            obs = r.observation;
+            if r.done {
+                break r.info;
+            }
+        };
+        let outcome = EpisodeOutcome {
+            scene_id: ep.scene_id.clone(),
+            episode_id: ep.episode_id.clone(),
+            success: if last.success { 1.0 } else { 0.0 },
+            angle_success: if last.angle_success { 1.0 } else { 0.0 },
+            spl: last.spl,
+            soft_spl: last.soft_spl,
+            distance_to_goal: last.distance_to_goal,
+            angle_to_goal: last.angle_to_goal,
+            collisions: last.collisions,
+            num_steps: last.num_steps,
+            path_length: last.path_length,
+            outcome: if last.success {
+                "success".into()
+            } else if last.num_steps >= opts.max_steps {
+                "step_limit".into()
+            } else {
+                "stopped_outside".into()
+            },
+        };
+        Ok(EpisodeRecord {
+            start,
+            steps,
+            outcome,
+        })
+    }
+}
+
+/// The files of a run, written in episode order.
+pub struct Sinks {
+    rrd: Option<RrdWriter>,
+    mcap: Option<McapWriter>,
+    table: Option<(PathBuf, Vec<EpisodeRow>)>,
+}
+
+fn create_parent(path: &Path, flag: &str) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{flag} {}: cannot create its folder", path.display()))?;
+    }
+    Ok(())
+}
+
+impl Sinks {
+    /// Creates every file the options name (truncating them).
+    pub fn create(opts: &EvalOptions) -> Result<Self> {
+        let rrd = match &opts.record {
+            Some(p) => {
+                create_parent(p, "--record")?;
+                Some(
+                    RrdWriter::create(p, APPLICATION_ID)
+                        .with_context(|| format!("--record {}", p.display()))?,
+                )
+            }
+            None => None,
+        };
+        let mcap = match &opts.mcap {
+            Some(p) => {
+                create_parent(p, "--mcap")?;
+                Some(McapWriter::create(p).with_context(|| format!("--mcap {}", p.display()))?)
+            }
+            None => None,
+        };
+        let table = match opts.table_path() {
+            Some(p) => {
+                create_parent(&p, "--out")?;
+                // A stale table from an earlier run would look like this run's.
+                match std::fs::remove_file(&p) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                    Err(e) => return Err(e).with_context(|| format!("--out: {}", p.display())),
+                }
+                Some((p, Vec::new()))
+            }
+            None => None,
+        };
+        Ok(Self { rrd, mcap, table })
+    }
+
+    /// The rrd writer (for resuming).
+    pub fn rrd_mut(&mut self) -> Option<&mut RrdWriter> {
+        self.rrd.as_mut()
+    }
+
+    /// The MCAP writer (for resuming).
+    pub fn mcap_mut(&mut self) -> Option<&mut McapWriter> {
+        self.mcap.as_mut()
+    }
+
+    /// Sets the table's rows (for resuming) and writes it.
+    pub fn set_rows(&mut self, rows: Vec<EpisodeRow>) -> Result<()> {
+        if let Some((p, r)) = &mut self.table {
+            *r = rows;
+            table::write_table(p, r)?;
+        }
+        Ok(())
+    }
+
+    /// Writes one episode to every file: recordings first, the table last, so that the table
+    /// never lists an episode the recordings lack.
+    pub fn write(&mut self, ep: &EpisodeRecord, run_index: usize) -> Result<()> {
+        if let Some(w) = &mut self.rrd {
+            w.write(ep, run_index as u64)?;
+        }
+        if let Some(w) = &mut self.mcap {
+            w.write(ep)?;
+        }
+        if let Some((p, rows)) = &mut self.table {
+            rows.push(EpisodeRow::of(ep, run_index as u64));
+            table::write_table(p, rows)?;
+        }
+        Ok(())
+    }
+
+    /// Closes the recordings (footers and indexes).
+    pub fn finish(self) -> Result<()> {
+        if let Some(w) = self.rrd {
+            w.finish()?;
+        }
+        if let Some(w) = self.mcap {
+            w.finish()?;
+        }
+        Ok(())
+    }
+}
+
+fn category_of(ep: &EpisodeRecord) -> String {
+    ep.start
+        .goal_category
+        .clone()
+        .unwrap_or_else(|| ep.start.task.clone())
+}
+
+/// The agent for a worker, or a clear error naming `--agent`.
+pub fn make_agent(name: &str) -> Result<Box<dyn Policy>> {
+    policy::by_name(name).with_context(|| {
+        format!(
+            "--agent {name}: unknown agent (expected one of {})",
+            policy::AGENTS.join(", ")
+        )
+    })
 }
 
 /// Runs the evaluation, calling `progress(done, total, results so far)` after each episode.
@@ -199,163 +590,131 @@ pub fn run(
     opts: &EvalOptions,
     mut progress: impl FnMut(usize, usize, &[EpisodeResult]),
 ) -> Result<Vec<EpisodeResult>> {
-    let mut agent: Box<dyn Policy> = policy::by_name(&opts.agent).with_context(|| {
-        format!(
-            "--agent {}: unknown agent (expected one of {})",
-            opts.agent,
-            policy::AGENTS.join(", ")
-        )
-    })?;
+    make_agent(&opts.agent)?;
     let plan = plan(opts)?;
-    let total: usize = plan.iter().map(|(_, e)| e.len()).sum();
-    if total == 0 {
+    if plan.is_empty() {
         bail!(
-            "no episodes: the {} split gave no goals of the chosen categories",
-            opts.split.name()
+            "no episodes: the {} split gave no goals of the chosen categories{}",
+            opts.split.name(),
+            if opts.shard.is_some() {
+                " in this shard"
+            } else {
+                ""
+            }
         );
     }
-    let mut rrd = match &opts.record {
-        Some(p) => {
-            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir).with_context(|| {
-                    format!("--record {}: cannot create its folder", p.display())
-                })?;
-            }
-            Some(
-                RrdWriter::create(p, "zson_eval")
-                    .with_context(|| format!("--record {}", p.display()))?,
-            )
-        }
-        None => None,
-    };
-    let mut results = Vec::new();
-    let cam = opts.config.camera;
-    for (geo, episodes) in plan {
-        let outputs = if rrd.is_some() {
-            Outputs::ALL
-        } else {
-            Outputs {
-                rgb: false,
-                depth: false,
-                semantic: true,
-            }
-        };
-        let mut env = Env::new(geo.clone(), opts.config, Some(outputs));
-        env.max_steps = opts.max_steps;
-        let (map_img, boxes) = if rrd.is_some() {
-            let m = TopDownMap::new(&geo, Some(env.nav()), &MapStyle::default());
-            let mut png = Vec::new();
-            m.image
-                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-            (
-                Some(ImageData::Png {
-                    width: m.image.width(),
-                    height: m.image.height(),
-                    bytes: png,
-                }),
-                scene_boxes(&geo),
-            )
-        } else {
-            (None, Vec::new())
-        };
-        for ep in &episodes {
-            let key = format!("{}/{}", ep.scene_id, ep.episode_id);
-            agent.reset(ep, seed_for(opts.seed, &key));
-            let mut obs = env.reset(ep)?;
-            let category = match &ep.goal {
-                Goal::Object(g) => g.category.name().to_string(),
-                Goal::Image { .. } => "imagenav".to_string(),
-            };
-            if let Some(w) = rrd.as_mut() {
-                w.begin(EpisodeStart {
-                    scene_id: ep.scene_id.clone(),
-                    episode_id: ep.episode_id.clone(),
-                    task: ep.task_name().into(),
-                    goal: ep.goal_text(),
-                    goal_category: Some(category.clone()),
-                    agent: agent.name().into(),
-                    config: opts.config.name.into(),
-                    seed: opts.seed,
-                    start_position: obs.position,
-                    start_rotation: obs.rotation,
-                    geodesic_distance: ep.geodesic_distance,
-                    camera: CameraInfo {
-                        width: cam.width as u32,
-                        height: cam.height as u32,
-                        focal: cam.focal(),
-                        mount_height: cam.mount_height,
+    let total = plan.len();
+    let mut sinks = Sinks::create_or_resume(opts, &plan)?;
+    let mut results: Vec<EpisodeResult> = sinks.done.clone();
+    let first = results.len();
+    if first > 0 {
+        progress(first, total, &results);
+    }
+    let threads = opts.threads.clamp(1, (total - first).max(1));
+    let window = 4 * threads;
+    let next = AtomicUsize::new(first);
+    let written = Mutex::new(first);
+    let room = Condvar::new();
+    let abort = AtomicBool::new(false);
+    let (tx, rx) = mpsc::sync_channel::<(usize, Result<EpisodeRecord>)>(window);
+    let outcome: Result<()> = std::thread::scope(|scope| {
+        for _ in 0..threads {
+            let tx = tx.clone();
+            let (next, written, room, abort, plan) = (&next, &written, &room, &abort, &plan);
+            scope.spawn(move || {
+                let mut worker = match make_agent(&opts.agent) {
+                    Ok(agent) => Worker {
+                        opts,
+                        agent,
+                        house: None,
                     },
-                    shortest_path: env
-                        .distance_field()
-                        .map(|f| {
-                            f.shortest_path(
-                                env.nav(),
-                                zson_sim::geom::Vec2::from(ep.start_position),
-                            )
-                        })
-                        .unwrap_or_default()
-                        .iter()
-                        .map(|p| [p.x, 0.0, p.y])
-                        .collect(),
-                    goal_embedding: None,
-                    boxes: boxes.clone(),
-                    map: map_img.clone(),
-                    map_origin: [geo.bounds.min.x, geo.bounds.min.y],
-                    map_pixels_per_metre: MapStyle::default().pixels_per_metre,
+                    Err(e) => {
+                        let _ = tx.send((usize::MAX, Err(e)));
+                        return;
+                    }
+                };
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= plan.len() || abort.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    // Wait until the writer is within the window of this episode.
+                    let mut w = written.lock().unwrap_or_else(|e| e.into_inner());
+                    while i >= *w + window && !abort.load(Ordering::SeqCst) {
+                        w = room.wait(w).unwrap_or_else(|e| e.into_inner());
+                    }
+                    drop(w);
+                    let r = worker.run(&plan[i]).with_context(|| {
+                        format!(
+                            "episode {} of {}",
+                            plan[i].episode.episode_id, plan[i].episode.scene_id
+                        )
+                    });
+                    if tx.send((i, r)).is_err() {
+                        return;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        let mut pending: BTreeMap<usize, EpisodeRecord> = BTreeMap::new();
+        let mut expect = first;
+        let stop = |e: anyhow::Error| {
+            abort.store(true, Ordering::SeqCst);
+            room.notify_all();
+            Err(e)
+        };
+        for (i, r) in rx.iter() {
+            match r {
+                Ok(ep) => {
+                    pending.insert(i, ep);
+                }
+                Err(e) => return stop(e),
+            }
+            while let Some(ep) = pending.remove(&expect) {
+                if let Err(e) = sinks.inner.write(&ep, plan[expect].run_index) {
+                    return stop(e);
+                }
+                results.push(EpisodeResult {
+                    run_index: plan[expect].run_index,
+                    category: category_of(&ep),
+                    outcome: ep.outcome.clone(),
                 });
-                let info = env.info().cloned().context("reset gave no info")?;
-                let mut rec = step_record(ep, 0, &obs, None, 0.0, &info, None);
-                rec.rgb = Some(jpeg(&obs.frame, opts.jpeg_quality)?);
-                w.step(rec);
+                expect += 1;
+                *written.lock().unwrap_or_else(|e| e.into_inner()) = expect;
+                room.notify_all();
+                progress(results.len(), total, &results);
             }
-            let last = loop {
-                let decision = agent.act(&obs, &env);
-                let r = env.step(decision.action)?;
-                if let Some(w) = rrd.as_mut() {
-                    let mut rec = step_record(
-                        ep,
-                        r.info.num_steps,
-                        &r.observation,
-                        Some(decision.action.id()),
-                        r.reward,
-                        &r.info,
-                        Some(&decision),
-                    );
-                    rec.rgb = Some(jpeg(&r.observation.frame, opts.jpeg_quality)?);
-                    w.step(rec);
-                }
-                obs = r.observation;
-                if r.done {
-                    break r.info;
-                }
-            };
-            let outcome = EpisodeOutcome {
-                scene_id: ep.scene_id.clone(),
-                episode_id: ep.episode_id.clone(),
-                success: if last.success { 1.0 } else { 0.0 },
-                spl: last.spl,
-                soft_spl: last.soft_spl,
-                distance_to_goal: last.distance_to_goal,
-                collisions: last.collisions,
-                num_steps: last.num_steps,
-                path_length: last.path_length,
-                outcome: if last.success {
-                    "success".into()
-                } else if last.num_steps >= opts.max_steps {
-                    "step_limit".into()
-                } else {
-                    "stopped_outside".into()
-                },
-            };
-            if let Some(w) = rrd.as_mut() {
-                w.end(&outcome)?;
-            }
-            results.push(EpisodeResult { category, outcome });
-            progress(results.len(), total, &results);
+        }
+        if expect < total {
+            bail!("the workers stopped after {expect} of {total} episodes");
+        }
+        Ok(())
+    });
+    outcome?;
+    sinks.inner.finish()?;
+    Ok(results)
+}
+
+/// The sinks of a run and the episodes already done (when resuming).
+pub struct RunSinks {
+    /// The files.
+    pub inner: Sinks,
+    /// Episodes completed by an earlier, interrupted run.
+    pub done: Vec<EpisodeResult>,
+}
+
+impl Sinks {
+    /// Fresh files, or with `--resume` the files of an interrupted run with its completed
+    /// episodes carried over.
+    pub fn create_or_resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
+        if opts.resume {
+            resume::resume(opts, plan)
+        } else {
+            Ok(RunSinks {
+                inner: Sinks::create(opts)?,
+                done: Vec::new(),
+            })
         }
     }
-    if let Some(w) = rrd {
-        w.finish()?;
-    }
-    Ok(results)
 }

@@ -4,4 +4,5 @@
 //! one place where the simulator, the agents and the recorders meet.
 
 pub mod eval;
+pub mod resume;
 pub mod summary;

@@ -58,17 +58,91 @@ struct Args {
     #[arg(long, default_value_t = 500)]
     max_steps: u32,
 
+    /// Worker threads (results and files are the same for any number).
+    #[arg(long, default_value_t = default_threads())]
+    threads: usize,
+
+    /// Run shard K of N (0-based, K < N): a contiguous block of the episode list, for batch jobs.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+
+    /// Continue an interrupted run from its files (same options): completed episodes are kept.
+    #[arg(long)]
+    resume: bool,
+
     /// Write a rerun recording (one recording per episode) to this .rrd file.
     #[arg(long, value_name = "OUT.rrd")]
     record: Option<PathBuf>,
+
+    /// Write an MCAP recording (Foxglove schemas) to this .mcap file.
+    #[arg(long, value_name = "OUT.mcap")]
+    mcap: Option<PathBuf>,
 
     /// JPEG quality of recorded RGB frames (1–100).
     #[arg(long, default_value_t = 85)]
     jpeg_quality: u8,
 
-    /// Folder for summary.json.
+    /// Record RGB frames raw instead of as JPEG.
+    #[arg(long)]
+    raw_rgb: bool,
+
+    /// Record depth images too.
+    #[arg(long)]
+    depth: bool,
+
+    /// Folder for episodes.parquet and summary.json.
     #[arg(long, value_name = "DIR", default_value = "recordings")]
     out: PathBuf,
+}
+
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let bad = || anyhow::anyhow!("--shard {s}: expected K/N with 0 <= K < N, e.g. 0/4");
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let (k, n): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if n == 0 || k >= n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+/// Refuses an output file that cannot be written, before any episode runs.
+fn check_writable(path: &std::path::Path, flag: &str, ext: &str) -> Result<()> {
+    if path.extension().and_then(|e| e.to_str()) != Some(ext) {
+        bail!(
+            "{flag} {}: expected a path ending in .{ext}",
+            path.display()
+        );
+    }
+    if path.is_dir() {
+        bail!("{flag} {}: is a folder, expected a file", path.display());
+    }
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let mut existing = dir;
+    while !existing.exists() {
+        existing = existing.parent().unwrap_or(std::path::Path::new("."));
+    }
+    if !existing.is_dir()
+        || std::fs::metadata(existing)
+            .map(|m| m.permissions().readonly())
+            .unwrap_or(true)
+    {
+        bail!(
+            "{flag} {}: its folder {} is not writable",
+            path.display(),
+            existing.display()
+        );
+    }
+    Ok(())
 }
 
 fn options(a: &Args) -> Result<EvalOptions> {
@@ -105,11 +179,19 @@ fn options(a: &Args) -> Result<EvalOptions> {
     if a.max_steps == 0 {
         bail!("--max-steps 0: expected at least one step");
     }
-    if let Some(r) = &a.record
-        && r.extension().and_then(|e| e.to_str()) != Some("rrd")
-    {
-        bail!("--record {}: expected a path ending in .rrd", r.display());
+    if let Some(r) = &a.record {
+        check_writable(r, "--record", "rrd")?;
     }
+    if let Some(m) = &a.mcap {
+        check_writable(m, "--mcap", "mcap")?;
+    }
+    if a.out.exists() && !a.out.is_dir() {
+        bail!("--out {}: is a file, expected a folder", a.out.display());
+    }
+    if a.threads == 0 {
+        bail!("--threads 0: expected at least one thread");
+    }
+    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     if let Some(d) = &a.dataset
         && !d.is_file()
     {
@@ -124,8 +206,15 @@ fn options(a: &Args) -> Result<EvalOptions> {
         config,
         seed: a.seed,
         max_steps: a.max_steps,
+        threads: a.threads,
+        shard,
+        resume: a.resume,
         record: a.record.clone(),
+        mcap: a.mcap.clone(),
+        out: Some(a.out.clone()),
         jpeg_quality: a.jpeg_quality,
+        raw_rgb: a.raw_rgb,
+        depth: a.depth,
         categories,
     })
 }
@@ -146,6 +235,11 @@ fn run(args: &Args) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("--out {}: cannot create the folder", args.out.display()))?;
     let summary_path = args.out.join("summary.json");
+    // A summary left from an earlier run would look like this run's until it ends.
+    if summary_path.exists() {
+        std::fs::remove_file(&summary_path)
+            .with_context(|| format!("removing the old {}", summary_path.display()))?;
+    }
     let bar = ProgressBar::new(opts.episodes as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -156,10 +250,15 @@ fn run(args: &Args) -> Result<()> {
     bar.set_message("generating episodes");
     let start = std::time::Instant::now();
     let mut steps = 0u64;
+    let mut first: Option<usize> = None;
     let results = eval::run(&opts, |done, total, res| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
-        steps += u64::from(res.last().map_or(0, |r| r.outcome.num_steps));
+        // Episodes carried over by --resume are not this process's work.
+        if first.is_some() {
+            steps += u64::from(res.last().map_or(0, |r| r.outcome.num_steps));
+        }
+        first.get_or_insert(done);
         let n = res.len() as f32;
         let sr = res.iter().map(|r| r.outcome.success).sum::<f32>() / n;
         let spl = res.iter().map(|r| r.outcome.spl).sum::<f32>() / n;
@@ -191,7 +290,7 @@ fn run(args: &Args) -> Result<()> {
     print!("{}", summary.table());
     let json = serde_json::json!({
         "agent": opts.agent, "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
-        "seed": opts.seed, "episodes": results.len(), "overall": summary.overall, "by_category": summary.by_category,
+        "seed": opts.seed, "shard": opts.shard.map(|(k, n)| format!("{k}/{n}")), "episodes": results.len(), "overall": summary.overall, "by_category": summary.by_category,
     });
     let tmp = summary_path.with_extension("json.tmp");
     std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)
@@ -199,13 +298,27 @@ fn run(args: &Args) -> Result<()> {
     std::fs::rename(&tmp, &summary_path)
         .with_context(|| format!("writing {}", summary_path.display()))?;
     println!("\nwrote {}", summary_path.display());
-    if let Some(r) = &opts.record {
-        let viewer = zson_record::tools::PythonEnv::locate().bin("rerun");
+    if let Some(t) = opts.table_path() {
         println!(
-            "wrote {} — open it with: {} {}",
+            "wrote {} (one row per episode; polars, pandas or the notebooks read it)",
+            t.display()
+        );
+    }
+    let env = zson_record::tools::PythonEnv::locate();
+    if let Some(r) = &opts.record {
+        println!(
+            "wrote {} — open it in the rerun viewer: {} {}",
             r.display(),
-            viewer.display(),
+            env.bin("rerun").display(),
             r.display()
+        );
+    }
+    if let Some(m) = &opts.mcap {
+        println!(
+            "wrote {} — open it in Foxglove (app.foxglove.dev, Open local file), or: {} {}",
+            m.display(),
+            env.bin("rerun").display(),
+            m.display()
         );
     }
     Ok(())

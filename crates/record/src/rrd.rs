@@ -1,16 +1,61 @@
-//! The rerun sink: one recording per episode, all in the one `.rrd` file of the run.
+//! The rerun sink: one recording per episode, all in the one `.rrd` file of the run, with a
+//! default blueprint for the application.
 //!
-//! Each episode is buffered and, when it ends, logged as its own recording (so its name can say how
-//! it ended) and its messages appended to the file's one rerun stream with a flush: an interrupted
-//! run keeps every episode completed before it. `finish` closes the stream with rerun's footer.
+//! Rerun's `RecordingStream` stamps rows and chunks with clock-based ids and batches on timers, so
+//! the same run would give different bytes. This writer builds the chunks itself (one per entity,
+//! at most [`ROWS_PER_CHUNK`] rows) with ids derived from the episode's position in the run, and
+//! appends them to the file's one rerun stream, flushing after every episode: the same run gives
+//! the same file, and an interrupted run keeps every episode completed before it.
 
+use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use rerun::external::re_log_encoding::{CrateVersion, Encoder, EncodingOptions};
+use re_log_encoding::{
+    Compression, CrateVersion, Encodable, Encoder, EncodingOptions, MessageHeader, MessageKind,
+    RrdManifestBuilder, StreamFooter, ToTransport,
+};
+use rerun::external::re_log_types::external::re_tuid::Tuid;
+use rerun::external::re_log_types::{
+    BlueprintActivationCommand, SetStoreInfo, StoreInfo, StoreSource,
+};
+use rerun::external::re_sdk_types::blueprint::archetypes as bp;
+use rerun::external::re_sdk_types::blueprint::components as bpc;
+use rerun::log::{Chunk, ChunkId, LogMsg, RowId};
+use rerun::{AsComponents, EntityPath, StoreId, StoreKind, TimePoint, Timeline};
 
-use crate::schema::{EpisodeOutcome, EpisodeStart, ImageData, StepRecord};
+use crate::schema::{EpisodeRecord, ImageData};
+
+/// Rows in one chunk at most (images make rows large; the viewer streams chunks).
+pub const ROWS_PER_CHUNK: usize = 64;
+
+/// The sequence timeline every step is logged on.
+pub const TIMELINE: &str = "step";
+
+/// Entity paths of the recording (the blueprint and the tests refer to them).
+pub mod paths {
+    /// Ego RGB image.
+    pub const RGB: &str = "world/agent/camera/rgb";
+    /// Ego depth image.
+    pub const DEPTH: &str = "world/agent/camera/depth";
+    /// The agent's pose.
+    pub const AGENT: &str = "world/agent";
+    /// The agent's camera (pinhole).
+    pub const CAMERA: &str = "world/agent/camera";
+    /// Reward a step.
+    pub const REWARD: &str = "metrics/reward";
+    /// Geodesic distance to the goal.
+    pub const DISTANCE: &str = "metrics/distance_to_goal";
+    /// Goal visible fraction.
+    pub const GOAL_VISIBLE: &str = "metrics/goal_visible";
+    /// Goal–observation similarity.
+    pub const SIMILARITY: &str = "metrics/goal_similarity";
+    /// The policy's value estimate.
+    pub const VALUE: &str = "metrics/value";
+    /// The action log.
+    pub const ACTIONS: &str = "actions";
+}
 
 /// Errors of the rerun sink.
 #[derive(Debug, thiserror::Error)]
@@ -23,9 +68,14 @@ pub enum RrdError {
         /// The error.
         source: std::io::Error,
     },
-    /// Rerun refused to log or encode.
-    #[error("rerun: {0}")]
-    Rerun(String),
+    /// Rerun refused to build or encode.
+    #[error("{path}: rerun: {message}")]
+    Rerun {
+        /// The file.
+        path: PathBuf,
+        /// What rerun said.
+        message: String,
+    },
 }
 
 /// Writes a run's episodes to one `.rrd` file.
@@ -33,15 +83,115 @@ pub struct RrdWriter {
     path: PathBuf,
     encoder: Encoder<BufWriter<File>>,
     application_id: &'static str,
-    current: Option<(EpisodeStart, Vec<StepRecord>)>,
+    /// Rerun's footer manifests, one per store, kept in store-id order: rerun's own encoder keeps
+    /// them in a hash map and writes them in a per-process random order, so the same run would
+    /// give different bytes.
+    manifests: BTreeMap<String, (StoreId, RrdManifestBuilder)>,
+    /// Bytes written so far.
+    written: u64,
 }
 
-fn rerr(e: impl std::fmt::Display) -> RrdError {
-    RrdError::Rerun(e.to_string())
+/// Fixed origin of the ids' clock part (2026-01-01T00:00:00Z): ids stay valid TUIDs without
+/// reading the wall clock.
+const TUID_EPOCH_NS: u64 = 1_767_225_600_000_000_000;
+
+/// Deterministic row and chunk ids for one store.
+struct Ids {
+    nanos: u64,
+    inc: u64,
+}
+
+impl Ids {
+    fn new(ordinal: u64) -> Self {
+        Self {
+            nanos: TUID_EPOCH_NS + ordinal * 1_000_000,
+            inc: 0,
+        }
+    }
+
+    fn next(&mut self) -> Tuid {
+        self.inc += 1;
+        Tuid::from_nanos_and_inc(self.nanos, self.inc)
+    }
+}
+
+type Row = (RowId, TimePoint, Vec<rerun::SerializedComponentBatch>);
+
+/// Collects rows per entity and turns them into chunks, in the order entities first appear.
+struct ChunkLog {
+    store: StoreId,
+    ids: Ids,
+    open: Vec<(EntityPath, Vec<Row>)>,
+    messages: Vec<LogMsg>,
+    error: Option<String>,
+}
+
+impl ChunkLog {
+    fn new(store: StoreId, ordinal: u64) -> Self {
+        Self {
+            store,
+            ids: Ids::new(ordinal),
+            open: Vec::new(),
+            messages: Vec::new(),
+            error: None,
+        }
+    }
+
+    /// Logs `arch` at `entity`, at `time` on the step timeline (`None`: static).
+    fn row(&mut self, entity: &str, time: Option<i64>, arch: &dyn AsComponents) {
+        let tp = match time {
+            Some(t) => TimePoint::default().with(Timeline::new_sequence(TIMELINE), t),
+            None => TimePoint::default(),
+        };
+        self.row_at(EntityPath::from(entity), tp, arch);
+    }
+
+    fn row_at(&mut self, entity: EntityPath, tp: TimePoint, arch: &dyn AsComponents) {
+        let row_id = RowId::from_tuid(self.ids.next());
+        let batches = arch.as_serialized_batches();
+        let i = match self.open.iter().position(|(e, _)| *e == entity) {
+            Some(i) => i,
+            None => {
+                self.open.push((entity, Vec::new()));
+                self.open.len() - 1
+            }
+        };
+        self.open[i].1.push((row_id, tp, batches));
+        if self.open[i].1.len() >= ROWS_PER_CHUNK {
+            let (entity, rows) = self.open.remove(i);
+            self.seal(entity, rows);
+        }
+    }
+
+    fn seal(&mut self, entity: EntityPath, rows: Vec<Row>) {
+        let mut b = Chunk::builder_with_id(ChunkId::from_tuid(self.ids.next()), entity);
+        for (row_id, tp, batches) in rows {
+            b = b.with_serialized_batches(row_id, tp, batches);
+        }
+        match b.build().and_then(|c| c.to_arrow_msg()) {
+            Ok(msg) => self
+                .messages
+                .push(LogMsg::ArrowMsg(self.store.clone(), msg)),
+            Err(e) => {
+                self.error.get_or_insert(e.to_string());
+            }
+        }
+    }
+
+    /// Seals every open chunk and returns the messages.
+    fn finish(mut self) -> Result<Vec<LogMsg>, String> {
+        for (entity, rows) in std::mem::take(&mut self.open) {
+            self.seal(entity, rows);
+        }
+        match self.error {
+            Some(e) => Err(e),
+            None => Ok(self.messages),
+        }
+    }
 }
 
 impl RrdWriter {
-    /// Creates (truncates) the file.
+    /// Creates (truncates) the file and writes the application's default blueprint.
     pub fn create(path: &Path, application_id: &'static str) -> Result<Self, RrdError> {
         let file = File::create(path).map_err(|source| RrdError::Io {
             path: path.to_path_buf(),
@@ -52,68 +202,154 @@ impl RrdWriter {
             EncodingOptions::PROTOBUF_COMPRESSED,
             BufWriter::new(file),
         )
-        .map_err(rerr)?;
-        Ok(Self {
+        .map_err(|e| RrdError::Rerun {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let mut w = Self {
             path: path.to_path_buf(),
             encoder,
             application_id,
-            current: None,
-        })
-    }
-
-    /// Starts buffering an episode.
-    pub fn begin(&mut self, start: EpisodeStart) {
-        self.current = Some((start, Vec::new()));
-    }
-
-    /// Adds a step to the current episode.
-    pub fn step(&mut self, step: StepRecord) {
-        if let Some((_, steps)) = &mut self.current {
-            steps.push(step);
-        }
-    }
-
-    /// Ends the episode: encodes it as a recording and appends it to the file.
-    pub fn end(&mut self, outcome: &EpisodeOutcome) -> Result<(), RrdError> {
-        let Some((start, steps)) = self.current.take() else {
-            return Ok(());
+            manifests: BTreeMap::new(),
+            written: 0,
         };
-        let name = format!(
-            "{} · ep {} · {} · {} (spl {:.2})",
-            start.scene_id, start.episode_id, start.goal, outcome.outcome, outcome.spl
-        );
-        let rec_id = format!(
-            "{}/{}/{}",
-            self.application_id, start.scene_id, start.episode_id
-        );
-        let (rec, storage) = rerun::RecordingStreamBuilder::new(self.application_id)
-            .recording_id(rec_id)
-            .recording_name(name)
-            .enabled(true)
-            .memory()
-            .map_err(rerr)?;
-        // Simulated time only: no wall-clock timeline.
-        rec.set_log_time_enabled(false);
-        log_episode(&rec, &start, &steps, outcome)?;
-        let messages = storage.take();
-        drop(rec);
-        for m in &messages {
-            self.encoder.append(m).map_err(rerr)?;
-        }
-        self.encoder.flush_blocking().map_err(rerr)
+        let blueprint = blueprint_messages(application_id).map_err(|m| w.rerun(m))?;
+        w.append(&blueprint)?;
+        Ok(w)
     }
 
-    /// Closes the stream (rerun's end marker and footer) and flushes the file.
-    pub fn finish(mut self) -> Result<(), RrdError> {
-        self.encoder.finish().map_err(rerr)?;
+    fn rerun(&self, message: impl std::fmt::Display) -> RrdError {
+        RrdError::Rerun {
+            path: self.path.clone(),
+            message: message.to_string(),
+        }
+    }
+
+    fn append(&mut self, messages: &[LogMsg]) -> Result<(), RrdError> {
+        for m in messages {
+            let transport = m
+                .to_transport(Compression::LZ4)
+                .map_err(|e| self.rerun(e))?;
+            // SAFETY: the message is compressed as the encoder's options say (PROTOBUF_COMPRESSED
+            // is LZ4); the footer the encoder then skips is written by `finish`.
+            #[allow(unsafe_code)]
+            let (span, size) = unsafe { self.encoder.append_transport_without_footer(&transport) }
+                .map_err(|e| self.rerun(e))?;
+            self.written = span.start + span.len;
+            if let LogMsg::ArrowMsg(store, msg) = m {
+                let batch =
+                    re_sorbet::ChunkBatch::try_from(&msg.batch).map_err(|e| self.rerun(e))?;
+                let entry = self
+                    .manifests
+                    .entry(store.to_string())
+                    .or_insert_with(|| (store.clone(), RrdManifestBuilder::default()));
+                entry
+                    .1
+                    .append(&batch, span, size)
+                    .map_err(|e| RrdError::Rerun {
+                        path: self.path.clone(),
+                        message: e.to_string(),
+                    })?;
+            }
+        }
         self.encoder.flush_blocking().map_err(|e| RrdError::Io {
             path: self.path.clone(),
             source: std::io::Error::other(e.to_string()),
         })
     }
+
+    /// Appends one episode as its own recording; `ordinal` is its position in the run (ids derive
+    /// from it, so it must be the same whenever the same episode is written).
+    pub fn write(&mut self, ep: &EpisodeRecord, ordinal: u64) -> Result<(), RrdError> {
+        let messages =
+            episode_messages(self.application_id, ep, ordinal).map_err(|m| self.rerun(m))?;
+        self.append(&messages)
+    }
+
+    /// Closes the stream with rerun's end marker and footer (the manifests that let readers
+    /// find each recording's chunks without a scan) and flushes the file.
+    pub fn finish(self) -> Result<(), RrdError> {
+        use re_protos::external::prost::Message as _;
+        let err = |m: &dyn std::fmt::Display| RrdError::Rerun {
+            path: self.path.clone(),
+            message: m.to_string(),
+        };
+        let mut manifests = Vec::with_capacity(self.manifests.len());
+        for (store, builder) in self.manifests.into_values() {
+            let mut m = builder.build(store).map_err(|e| err(&e))?;
+            m.data = canonical_columns(&m.data).map_err(|e| err(&e))?;
+            // Rerun builds the schema from a hash map too; its hash sorts the fields already.
+            let mut fields = m.sorbet_schema.fields().to_vec();
+            fields.sort();
+            m.sorbet_schema = rerun::external::arrow::datatypes::Schema::new_with_metadata(
+                fields,
+                m.sorbet_schema.metadata().clone(),
+            );
+            manifests.push(m.to_transport(()).map_err(|e| err(&e))?);
+        }
+        let footer = re_protos::log_msg::v1alpha1::RrdFooter { manifests };
+        // The same three parts rerun's encoder writes: an End message holding the footer, then
+        // the stream footer that points at it.
+        let mut out = Vec::new();
+        MessageHeader {
+            kind: MessageKind::End,
+            len: footer.encoded_len() as u64,
+        }
+        .to_rrd_bytes(&mut out)
+        .map_err(|e| err(&e))?;
+        let footer_offset = self.written + out.len() as u64;
+        let mut footer_bytes = Vec::new();
+        footer
+            .to_rrd_bytes(&mut footer_bytes)
+            .map_err(|e| err(&e))?;
+        out.extend_from_slice(&footer_bytes);
+        StreamFooter::from_rrd_footer_bytes(footer_offset, &footer_bytes)
+            .to_rrd_bytes(&mut out)
+            .map_err(|e| err(&e))?;
+        let path = self.path.clone();
+        let mut file = self.encoder.into_inner().map_err(|e| err(&e))?;
+        file.write_all(&out)
+            .and_then(|()| file.flush())
+            .map_err(|source| RrdError::Io { path, source })
+    }
 }
 
-fn image_archetype(img: &ImageData) -> Box<dyn rerun::AsComponents> {
+/// Columns of a footer manifest after rerun's seven fixed ones come from hash maps: put them in
+/// name order so that the same recording always gives the same footer.
+fn canonical_columns(
+    batch: &rerun::external::arrow::array::RecordBatch,
+) -> Result<rerun::external::arrow::array::RecordBatch, rerun::external::arrow::error::ArrowError> {
+    const FIXED: usize = 7;
+    let schema = batch.schema();
+    let mut order: Vec<usize> = (0..schema.fields().len()).collect();
+    if order.len() > FIXED {
+        order[FIXED..].sort_by(|&a, &b| schema.field(a).name().cmp(schema.field(b).name()));
+    }
+    batch.project(&order)
+}
+
+/// The recording name: what the viewer's recording list shows.
+pub fn recording_name(ep: &EpisodeRecord) -> String {
+    format!(
+        "{} · ep {} · {} · {} (spl {:.2})",
+        ep.start.scene_id, ep.start.episode_id, ep.start.goal, ep.outcome.outcome, ep.outcome.spl
+    )
+}
+
+/// The recording id of an episode: `<scene_id>/<episode_id>`.
+pub fn recording_id(ep: &EpisodeRecord) -> String {
+    format!("{}/{}", ep.start.scene_id, ep.start.episode_id)
+}
+
+fn store_info(store: &StoreId) -> LogMsg {
+    LogMsg::SetStoreInfo(SetStoreInfo {
+        // The store's own first id: derived, not read from the clock.
+        row_id: Tuid::from_nanos_and_inc(TUID_EPOCH_NS, 0),
+        info: StoreInfo::new(store.clone(), StoreSource::Other("zson".into())),
+    })
+}
+
+fn image_archetype(img: &ImageData) -> Box<dyn AsComponents> {
     match img {
         ImageData::Jpeg { bytes, .. } | ImageData::Png { bytes, .. } => {
             Box::new(rerun::EncodedImage::from_file_contents(bytes.clone()))
@@ -123,59 +359,93 @@ fn image_archetype(img: &ImageData) -> Box<dyn rerun::AsComponents> {
             height,
             pixels,
         } => Box::new(rerun::Image::from_rgb24(pixels.clone(), [*width, *height])),
+        ImageData::Depth {
+            width,
+            height,
+            metres,
+        } => {
+            // Rerun reads 0 as "no depth"; nothing seen is infinite in zson.
+            let bytes: Vec<u8> = metres
+                .iter()
+                .flat_map(|d| if d.is_finite() { *d } else { 0.0 }.to_le_bytes())
+                .collect();
+            Box::new(
+                rerun::DepthImage::from_data_type_and_bytes(
+                    bytes,
+                    [*width, *height],
+                    rerun::ChannelDatatype::F32,
+                )
+                .with_meter(1.0),
+            )
+        }
     }
 }
 
-fn log_episode(
-    rec: &rerun::RecordingStream,
-    start: &EpisodeStart,
-    steps: &[StepRecord],
-    outcome: &EpisodeOutcome,
-) -> Result<(), RrdError> {
-    let info = serde_json::to_string_pretty(start).unwrap_or_default();
-    rec.log_static(
+fn color(rgb: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(rgb[0], rgb[1], rgb[2])
+}
+
+const TRAIL: [u8; 3] = [220, 50, 50];
+const SHORTEST: [u8; 3] = [40, 160, 60];
+
+/// All messages of one episode's recording.
+fn episode_messages(
+    application_id: &'static str,
+    ep: &EpisodeRecord,
+    ordinal: u64,
+) -> Result<Vec<LogMsg>, String> {
+    let start = &ep.start;
+    let store = StoreId::recording(application_id, recording_id(ep));
+    let mut log = ChunkLog::new(store.clone(), ordinal);
+    log.row_at(
+        EntityPath::properties(),
+        TimePoint::default(),
+        &rerun::RecordingInfo::new().with_name(recording_name(ep)),
+    );
+    let info = serde_json::to_string_pretty(start).map_err(|e| e.to_string())?;
+    log.row(
         "episode/info",
-        &rerun::TextDocument::new(info).with_media_type(rerun::MediaType::markdown()),
-    )
-    .map_err(rerr)?;
-    rec.log_static(
+        None,
+        &rerun::TextDocument::new(format!("```json\n{info}\n```"))
+            .with_media_type(rerun::MediaType::markdown()),
+    );
+    log.row(
         "episode/goal",
+        None,
         &rerun::TextDocument::new(start.goal.clone()),
-    )
-    .map_err(rerr)?;
-    if let Some(map) = &start.map {
-        rec.log_static("map/image", image_archetype(map).as_ref())
-            .map_err(rerr)?;
+    );
+    if let Some(img) = &start.goal_image {
+        log.row("episode/goal_image", None, image_archetype(img).as_ref());
     }
+    if let Some(e) = &start.goal_embedding {
+        log.row(
+            "episode/goal_embedding",
+            None,
+            &rerun::BarChart::new(e.clone()),
+        );
+    }
+    if let Some(map) = &start.map {
+        log.row("map/image", None, image_archetype(map).as_ref());
+    }
+    log.row("world", None, &rerun::ViewCoordinates::RIGHT_HAND_Y_UP());
     if !start.boxes.is_empty() {
-        let centers: Vec<[f32; 3]> = start.boxes.iter().map(|b| b.center).collect();
-        let halves: Vec<[f32; 3]> = start.boxes.iter().map(|b| b.half_size).collect();
-        let quats: Vec<rerun::Quaternion> = start
-            .boxes
-            .iter()
-            .map(|b| {
+        let b = &start.boxes;
+        log.row(
+            "world/scene",
+            None,
+            &rerun::Boxes3D::from_centers_and_half_sizes(
+                b.iter().map(|b| b.center),
+                b.iter().map(|b| b.half_size),
+            )
+            .with_quaternions(b.iter().map(|b| {
                 let (s, c) = (b.yaw * 0.5).sin_cos();
                 rerun::Quaternion::from_xyzw([0.0, s, 0.0, c])
-            })
-            .collect();
-        let colors: Vec<rerun::Color> = start
-            .boxes
-            .iter()
-            .map(|b| rerun::Color::from_rgb(b.color[0], b.color[1], b.color[2]))
-            .collect();
-        let labels: Vec<String> = start.boxes.iter().map(|b| b.label.clone()).collect();
-        rec.log_static(
-            "world/scene",
-            &rerun::Boxes3D::from_centers_and_half_sizes(centers, halves)
-                .with_quaternions(quats)
-                .with_colors(colors)
-                .with_labels(labels)
-                .with_fill_mode(rerun::FillMode::Solid),
-        )
-        .map_err(rerr)?;
+            }))
+            .with_colors(b.iter().map(|b| color(b.color)))
+            .with_labels(b.iter().map(|b| b.label.clone()))
+            .with_fill_mode(rerun::FillMode::Solid),
+        );
     }
-    rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Y_UP())
-        .map_err(rerr)?;
     let ppm = start.map_pixels_per_metre;
     let to_map = |p: [f32; 3]| {
         [
@@ -183,98 +453,398 @@ fn log_episode(
             (p[2] - start.map_origin[1]) * ppm,
         ]
     };
-    let mut trail: Vec<[f32; 2]> = Vec::new();
-    let mut trail3: Vec<[f32; 3]> = Vec::new();
     if !start.shortest_path.is_empty() {
-        let sp: Vec<[f32; 2]> = start.shortest_path.iter().map(|p| to_map(*p)).collect();
-        rec.log_static(
+        let sp = &start.shortest_path;
+        log.row(
             "map/shortest_path",
-            &rerun::LineStrips2D::new([sp]).with_colors([rerun::Color::from_rgb(40, 160, 60)]),
-        )
-        .map_err(rerr)?;
+            None,
+            &rerun::LineStrips2D::new([sp.iter().map(|p| to_map(*p)).collect::<Vec<_>>()])
+                .with_colors([color(SHORTEST)]),
+        );
+        log.row(
+            "world/shortest_path",
+            None,
+            &rerun::LineStrips3D::new([sp.iter().map(|p| [p[0], 0.03, p[2]]).collect::<Vec<_>>()])
+                .with_colors([color(SHORTEST)]),
+        );
+    }
+    if let Some(g) = start.goal_position {
+        log.row(
+            "world/goal",
+            None,
+            &rerun::Points3D::new([[g[0], 0.05, g[2]]])
+                .with_radii([0.15])
+                .with_colors([color(SHORTEST)]),
+        );
     }
     let cam = &start.camera;
-    for s in steps {
-        rec.set_time_sequence("step", i64::from(s.step));
+    log.row(
+        paths::CAMERA,
+        None,
+        &rerun::Pinhole::from_focal_length_and_resolution(
+            [cam.focal, cam.focal],
+            [cam.width as f32, cam.height as f32],
+        )
+        .with_camera_xyz(rerun::components::ViewCoordinates::RUB)
+        .with_image_plane_distance(0.3),
+    );
+    let mut prev: Option<[f32; 3]> = None;
+    for s in &ep.steps {
+        let t = Some(i64::from(s.step));
         let (x, z) = (s.position[0], s.position[2]);
-        trail.push(to_map(s.position));
-        trail3.push([x, 0.05, z]);
-        rec.log(
-            "world/agent",
+        log.row(
+            paths::AGENT,
+            t,
             &rerun::Transform3D::from_translation_rotation(
                 [x, cam.mount_height, z],
                 rerun::Quaternion::from_xyzw(s.rotation),
             ),
-        )
-        .map_err(rerr)?;
-        rec.log(
-            "world/agent/camera",
-            &rerun::Pinhole::from_focal_length_and_resolution(
-                [cam.focal, cam.focal],
-                [cam.width as f32, cam.height as f32],
-            )
-            .with_camera_xyz(rerun::components::ViewCoordinates::RUB)
-            .with_image_plane_distance(0.3),
-        )
-        .map_err(rerr)?;
+        );
         if let Some(img) = &s.rgb {
-            rec.log("world/agent/camera/rgb", image_archetype(img).as_ref())
-                .map_err(rerr)?;
+            log.row(paths::RGB, t, image_archetype(img).as_ref());
         }
-        rec.log(
+        if let Some(img) = &s.depth {
+            log.row(paths::DEPTH, t, image_archetype(img).as_ref());
+        }
+        // One segment a step: the blueprint shows all steps up to the cursor, so the viewer
+        // draws the trail without the file repeating it.
+        let p = prev.unwrap_or(s.position);
+        log.row(
             "world/trajectory",
-            &rerun::LineStrips3D::new([trail3.clone()])
-                .with_colors([rerun::Color::from_rgb(220, 50, 50)]),
-        )
-        .map_err(rerr)?;
-        rec.log(
+            t,
+            &rerun::LineStrips3D::new([[[p[0], 0.05, p[2]], [x, 0.05, z]]])
+                .with_colors([color(TRAIL)]),
+        );
+        log.row(
             "map/trajectory",
-            &rerun::LineStrips2D::new([trail.clone()])
-                .with_colors([rerun::Color::from_rgb(220, 50, 50)]),
-        )
-        .map_err(rerr)?;
-        rec.log(
+            t,
+            &rerun::LineStrips2D::new([[to_map(p), to_map(s.position)]])
+                .with_colors([color(TRAIL)]),
+        );
+        prev = Some(s.position);
+        log.row(
             "map/agent",
+            t,
             &rerun::Points2D::new([to_map(s.position)])
                 .with_radii([4.0])
-                .with_colors([rerun::Color::from_rgb(220, 50, 50)]),
-        )
-        .map_err(rerr)?;
-        rec.log(
-            "metrics/reward",
+                .with_colors([color(TRAIL)]),
+        );
+        log.row(
+            paths::REWARD,
+            t,
             &rerun::Scalars::single(f64::from(s.reward)),
-        )
-        .map_err(rerr)?;
+        );
         if s.distance_to_goal.is_finite() {
-            rec.log(
-                "metrics/distance_to_goal",
+            log.row(
+                paths::DISTANCE,
+                t,
                 &rerun::Scalars::single(f64::from(s.distance_to_goal)),
-            )
-            .map_err(rerr)?;
+            );
         }
         if let Some(v) = s.goal_visible {
-            rec.log(
-                "metrics/goal_visible",
+            log.row(
+                paths::GOAL_VISIBLE,
+                t,
                 &rerun::Scalars::single(f64::from(v)),
-            )
-            .map_err(rerr)?;
+            );
         }
         if let Some(v) = s.goal_similarity {
-            rec.log(
-                "metrics/goal_similarity",
-                &rerun::Scalars::single(f64::from(v)),
-            )
-            .map_err(rerr)?;
+            log.row(paths::SIMILARITY, t, &rerun::Scalars::single(f64::from(v)));
+        }
+        if let Some(v) = s.value {
+            log.row(paths::VALUE, t, &rerun::Scalars::single(f64::from(v)));
+        }
+        if let Some(p) = s.action_probs {
+            log.row("policy/action_probs", t, &rerun::BarChart::new(p.to_vec()));
         }
         if let Some(name) = &s.action_name {
             let text = format!("{name}{}", if s.collided { " (collided)" } else { "" });
-            rec.log("actions", &rerun::TextLog::new(text))
-                .map_err(rerr)?;
+            log.row(paths::ACTIONS, t, &rerun::TextLog::new(text));
         }
     }
-    let summary = serde_json::to_string_pretty(outcome).unwrap_or_default();
-    rec.log("episode/outcome", &rerun::TextDocument::new(summary))
-        .map_err(rerr)?;
-    rec.flush_blocking().map_err(rerr)?;
-    Ok(())
+    let outcome = serde_json::to_string_pretty(&ep.outcome).map_err(|e| e.to_string())?;
+    let last = ep.steps.last().map(|s| i64::from(s.step));
+    log.row(
+        "episode/outcome",
+        Some(last.unwrap_or(0)),
+        &rerun::TextDocument::new(format!("```json\n{outcome}\n```"))
+            .with_media_type(rerun::MediaType::markdown()),
+    );
+    let mut messages = vec![store_info(&store)];
+    messages.extend(log.finish()?);
+    Ok(messages)
+}
+
+/// A fixed id for a blueprint part, from its name (so the blueprint's bytes never change).
+fn part_id(name: &str) -> [u8; 16] {
+    // FNV-1a, 128 bits by two 64-bit lanes: ids only need to be distinct and stable.
+    let mut out = [0u8; 16];
+    for (lane, seed) in [0xcbf2_9ce4_8422_2325u64, 0x8422_2325_cbf2_9ce4]
+        .iter()
+        .enumerate()
+    {
+        let mut h = *seed;
+        for b in name.bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        out[lane * 8..lane * 8 + 8].copy_from_slice(&h.to_le_bytes());
+    }
+    out[6] = (out[6] & 0x0f) | 0x40; // a version-4 UUID in form
+    out[8] = (out[8] & 0x3f) | 0x80;
+    out
+}
+
+fn uuid_text(b: [u8; 16]) -> String {
+    let h: String = b.iter().map(|x| format!("{x:02x}")).collect();
+    format!(
+        "{}-{}-{}-{}-{}",
+        &h[0..8],
+        &h[8..12],
+        &h[12..16],
+        &h[16..20],
+        &h[20..32]
+    )
+}
+
+/// A view of the blueprint: class ("3D", "2D", "TimeSeries", "TextLog", "TextDocument",
+/// "BarChart"), title, origin and whether it shows all history up to the cursor.
+struct View {
+    class: &'static str,
+    name: &'static str,
+    origin: &'static str,
+    contents: &'static [&'static str],
+    history: bool,
+}
+
+enum Part {
+    View(View),
+    Container(bpc::ContainerKind, &'static str, Vec<f32>, Vec<Part>),
+}
+
+impl Part {
+    fn path(&self) -> String {
+        match self {
+            Part::View(v) => format!("view/{}", uuid_text(part_id(v.name))),
+            Part::Container(_, name, _, _) => format!("container/{}", uuid_text(part_id(name))),
+        }
+    }
+
+    fn log(&self, log: &mut ChunkLog, tp: &TimePoint) {
+        match self {
+            Part::View(v) => {
+                let path = self.path();
+                let queries = v.contents.iter().map(|q| bpc::QueryExpression((*q).into()));
+                log.row_at(
+                    format!("{path}/ViewContents").into(),
+                    tp.clone(),
+                    &bp::ViewContents::new(queries),
+                );
+                log.row_at(
+                    path.clone().into(),
+                    tp.clone(),
+                    &bp::ViewBlueprint::new(bpc::ViewClass(v.class.into()))
+                        .with_display_name(rerun::components::Name(v.name.into()))
+                        .with_space_origin(v.origin),
+                );
+                if v.history {
+                    use rerun::datatypes::{TimeInt, TimeRange, TimeRangeBoundary};
+                    let range = rerun::datatypes::VisibleTimeRange {
+                        timeline: TIMELINE.into(),
+                        range: TimeRange {
+                            start: TimeRangeBoundary::Infinite,
+                            end: TimeRangeBoundary::CursorRelative(TimeInt(0)),
+                        },
+                    };
+                    log.row_at(
+                        format!("{path}/VisibleTimeRanges").into(),
+                        tp.clone(),
+                        &bp::VisibleTimeRanges::new([bpc::VisibleTimeRange(range)]),
+                    );
+                }
+            }
+            Part::Container(kind, name, shares, children) => {
+                for c in children {
+                    c.log(log, tp);
+                }
+                let mut arch = bp::ContainerBlueprint::new(*kind)
+                    .with_display_name(rerun::components::Name((*name).into()))
+                    .with_contents(
+                        children
+                            .iter()
+                            .map(|c| bpc::IncludedContent(c.path().as_str().into())),
+                    );
+                if !shares.is_empty() {
+                    let s = shares.iter().map(|&x| rerun::datatypes::Float32(x));
+                    arch = match kind {
+                        bpc::ContainerKind::Vertical => arch.with_row_shares(s.map(bpc::RowShare)),
+                        _ => arch.with_col_shares(s.map(bpc::ColumnShare)),
+                    };
+                }
+                log.row_at(self.path().into(), tp.clone(), &arch);
+            }
+        }
+    }
+}
+
+/// The layout every episode opens with.
+fn layout() -> Part {
+    use bpc::ContainerKind::{Horizontal, Tabs, Vertical};
+    let v = |class, name, origin, contents, history| {
+        Part::View(View {
+            class,
+            name,
+            origin,
+            contents,
+            history,
+        })
+    };
+    Part::Container(
+        Horizontal,
+        "zson episode",
+        vec![3.0, 2.0],
+        vec![
+            Part::Container(
+                Vertical,
+                "scene and metrics",
+                vec![3.0, 2.0],
+                vec![
+                    v("3D", "house (3D)", "world", &["+ $origin/**"], true),
+                    v("TimeSeries", "metrics", "metrics", &["+ $origin/**"], false),
+                ],
+            ),
+            Part::Container(
+                Vertical,
+                "agent",
+                vec![2.0, 2.0, 1.5],
+                vec![
+                    v(
+                        "2D",
+                        "ego RGB",
+                        "world/agent/camera",
+                        &["+ $origin/**"],
+                        false,
+                    ),
+                    v("2D", "top-down map", "map", &["+ $origin/**"], true),
+                    Part::Container(
+                        Tabs,
+                        "episode",
+                        Vec::new(),
+                        vec![
+                            v("TextLog", "actions", "actions", &["+ $origin/**"], false),
+                            v(
+                                "TextDocument",
+                                "goal",
+                                "episode/goal",
+                                &["+ $origin"],
+                                false,
+                            ),
+                            v(
+                                "2D",
+                                "goal image",
+                                "episode/goal_image",
+                                &["+ $origin/**"],
+                                false,
+                            ),
+                            v(
+                                "BarChart",
+                                "goal embedding",
+                                "episode/goal_embedding",
+                                &["+ $origin"],
+                                false,
+                            ),
+                            v(
+                                "BarChart",
+                                "action probabilities",
+                                "policy/action_probs",
+                                &["+ $origin"],
+                                false,
+                            ),
+                            v(
+                                "TextDocument",
+                                "episode",
+                                "episode/info",
+                                &["+ $origin"],
+                                false,
+                            ),
+                            v(
+                                "TextDocument",
+                                "outcome",
+                                "episode/outcome",
+                                &["+ $origin"],
+                                false,
+                            ),
+                        ],
+                    ),
+                ],
+            ),
+        ],
+    )
+}
+
+/// The blueprint store: the layout, made the application's default.
+fn blueprint_messages(application_id: &'static str) -> Result<Vec<LogMsg>, String> {
+    let store = StoreId::new(StoreKind::Blueprint, application_id, "zson_layout");
+    let mut log = ChunkLog::new(store.clone(), 0);
+    let tp = TimePoint::default().with(Timeline::new_sequence("blueprint"), 0);
+    let root = layout();
+    root.log(&mut log, &tp);
+    log.row_at(
+        "viewport".into(),
+        tp.clone(),
+        &bp::ViewportBlueprint::new()
+            .with_root_container(bpc::RootContainer(rerun::datatypes::Uuid {
+                bytes: part_id("zson episode"),
+            }))
+            .with_auto_layout(false)
+            .with_auto_views(false),
+    );
+    let mut messages = vec![store_info(&store)];
+    messages.extend(log.finish()?);
+    messages.push(LogMsg::BlueprintActivationCommand(
+        BlueprintActivationCommand {
+            blueprint_id: store,
+            make_active: true,
+            make_default: true,
+        },
+    ));
+    Ok(messages)
+}
+
+/// Copies the first `n` episodes of an `.rrd` this writer made into `to` (for `--resume`),
+/// unchanged, and returns their recording ids in order. Stops quietly at a torn tail.
+pub fn copy_episodes(from: &Path, to: &mut RrdWriter, n: usize) -> Result<Vec<String>, RrdError> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    let file = File::open(from).map_err(|source| RrdError::Io {
+        path: from.to_path_buf(),
+        source,
+    })?;
+    let mut ids: Vec<String> = Vec::new();
+    let mut batch: Vec<LogMsg> = Vec::new();
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::with_capacity(1 << 20, file)) {
+        // A torn tail ends the copy: the episode it belonged to is not complete.
+        let Ok(msg) = msg else { break };
+        let store = msg.store_id();
+        if store.kind() != StoreKind::Recording {
+            continue; // the blueprint: the new file has its own
+        }
+        let rec = store.recording_id().as_str().to_string();
+        if ids.last() != Some(&rec) {
+            if !batch.is_empty() {
+                to.append(&batch)?;
+                batch.clear();
+            }
+            if ids.len() == n {
+                break;
+            }
+            ids.push(rec);
+        }
+        batch.push(msg);
+    }
+    // The last episode is complete only if the file went on past it; `n` completed episodes
+    // (from the table) guarantee that for all of them.
+    if !batch.is_empty() && ids.len() <= n {
+        to.append(&batch)?;
+    }
+    Ok(ids)
 }

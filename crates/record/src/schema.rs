@@ -24,6 +24,15 @@ pub enum ImageData {
         /// The pixels.
         pixels: Vec<u8>,
     },
+    /// Depth in metres, one `f32` a pixel, row-major (infinite where nothing is seen).
+    Depth {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+        /// The depths.
+        metres: Vec<f32>,
+    },
     /// PNG file contents (maps).
     Png {
         /// Width, pixels.
@@ -33,6 +42,18 @@ pub enum ImageData {
         /// The PNG file contents.
         bytes: Vec<u8>,
     },
+}
+
+impl ImageData {
+    /// Width and height in pixels.
+    pub fn size(&self) -> [u32; 2] {
+        match self {
+            ImageData::Jpeg { width, height, .. }
+            | ImageData::Rgb { width, height, .. }
+            | ImageData::Depth { width, height, .. }
+            | ImageData::Png { width, height, .. } => [*width, *height],
+        }
+    }
 }
 
 /// A labelled box of the scene for 3-D views: centre, half sizes, yaw about +y.
@@ -65,6 +86,12 @@ pub struct EpisodeStart {
     pub goal_category: Option<String>,
     /// Agent name.
     pub agent: String,
+    /// The policy checkpoint, when the agent has one.
+    #[serde(default)]
+    pub checkpoint: Option<String>,
+    /// The goal encoder ("concept", "clip:PATH"), when the agent uses one.
+    #[serde(default)]
+    pub goal_encoder: Option<String>,
     /// Agent configuration ("A", "B").
     pub config: String,
     /// Run seed.
@@ -75,6 +102,15 @@ pub struct EpisodeStart {
     pub start_rotation: [f32; 4],
     /// Geodesic start-to-goal distance.
     pub geodesic_distance: f32,
+    /// ImageNav: the goal position `[x, y, z]`.
+    #[serde(default)]
+    pub goal_position: Option<[f32; 3]>,
+    /// ImageNav: the goal rotation `[x, y, z, w]`.
+    #[serde(default)]
+    pub goal_rotation: Option<[f32; 4]>,
+    /// ImageNav: the goal image (the view from the goal pose).
+    #[serde(skip)]
+    pub goal_image: Option<ImageData>,
     /// Camera intrinsics (fx, fy, cx, cy) and resolution.
     pub camera: CameraInfo,
     /// The shortest path's waypoints `[x, y, z]`.
@@ -122,31 +158,52 @@ pub struct StepRecord {
     /// Action taken to reach this step (None at step 0).
     pub action: Option<u8>,
     /// Action name.
+    #[serde(default)]
     pub action_name: Option<String>,
     /// Reward received for that action.
     pub reward: f32,
-    /// Reward terms: success, angle_success, progress, angle_progress, slack.
+    /// Reward terms, in the order of [`REWARD_TERMS`].
+    #[serde(default)]
     pub reward_terms: [f32; 5],
     /// Geodesic distance to goal.
     pub distance_to_goal: f32,
     /// Angle to goal heading (ImageNav), radians.
+    #[serde(default)]
     pub angle_to_goal: f32,
     /// The action hit an obstacle.
+    #[serde(default)]
     pub collided: bool,
     /// Fraction of the image showing the goal.
+    #[serde(default)]
     pub goal_visible: Option<f32>,
     /// The room the agent is in.
+    #[serde(default)]
     pub room: Option<String>,
     /// Goal–observation similarity from the goal encoder.
+    #[serde(default)]
     pub goal_similarity: Option<f32>,
     /// Policy action probabilities.
+    #[serde(default)]
     pub action_probs: Option<[f32; 4]>,
     /// Policy value estimate.
+    #[serde(default)]
     pub value: Option<f32>,
     /// The ego RGB image.
     #[serde(skip)]
     pub rgb: Option<ImageData>,
+    /// The depth image, when recorded.
+    #[serde(skip)]
+    pub depth: Option<ImageData>,
 }
+
+/// Names of [`StepRecord::reward_terms`], in order.
+pub const REWARD_TERMS: [&str; 5] = [
+    "success",
+    "angle_success",
+    "progress",
+    "angle_progress",
+    "slack",
+];
 
 /// How an episode ended, with its metrics under Habitat's names.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -157,12 +214,18 @@ pub struct EpisodeOutcome {
     pub episode_id: String,
     /// 1.0 for success.
     pub success: f32,
+    /// ImageNav: 1.0 when the heading was also within the goal's angle (0 for ObjectNav).
+    #[serde(default)]
+    pub angle_success: f32,
     /// SPL.
     pub spl: f32,
     /// SoftSPL.
     pub soft_spl: f32,
     /// Final geodesic distance to goal.
     pub distance_to_goal: f32,
+    /// Final angle to the goal heading (ImageNav), radians.
+    #[serde(default)]
+    pub angle_to_goal: f32,
     /// Collisions.
     #[serde(rename = "collisions.count")]
     pub collisions: u32,
@@ -172,4 +235,22 @@ pub struct EpisodeOutcome {
     pub path_length: f32,
     /// "success", "stopped_outside" or "step_limit".
     pub outcome: String,
+}
+
+/// One whole episode: what every sink writes and every reader returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeRecord {
+    /// The start.
+    pub start: EpisodeStart,
+    /// The steps, from step 0 (after reset).
+    pub steps: Vec<StepRecord>,
+    /// The end.
+    pub outcome: EpisodeOutcome,
+}
+
+impl EpisodeRecord {
+    /// The episode key `(scene_id, episode_id)`.
+    pub fn key(&self) -> (&str, &str) {
+        (&self.start.scene_id, &self.start.episode_id)
+    }
 }

@@ -1,0 +1,335 @@
+//! The MCAP reader: a recording back into [`EpisodeRecord`]s, one episode at a time.
+//!
+//! It reads the file front to back (no index needed), so it also reads files whose writer was
+//! killed: every episode whose end message was written comes back, and [`McapEpisodes::truncated`]
+//! says whether a torn tail was met. It relies on the topics and JSON messages only, so a file
+//! written by another producer in the same schema (for example Python's `mcap` package) reads too.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::{Path, PathBuf};
+
+use ::mcap::records::{MessageHeader, Record};
+use ::mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use foxglove::Decode;
+use foxglove::messages as fg;
+
+use crate::mcap_writer::{EpisodeMessage, McapError, topics};
+use crate::schema::{EpisodeRecord, ImageData, StepRecord};
+
+/// One message as stored: its channel's topic, header and payload.
+#[derive(Debug, Clone)]
+pub struct RawMessage {
+    /// The channel's topic.
+    pub topic: String,
+    /// The message header (channel id, sequence, times).
+    pub header: MessageHeader,
+    /// The payload.
+    pub data: Vec<u8>,
+}
+
+/// Streams the messages of a file in file order, stopping quietly at a torn tail.
+pub struct RawMessages {
+    path: PathBuf,
+    file: BufReader<File>,
+    reader: LinearReader,
+    topics: BTreeMap<u16, String>,
+    truncated: bool,
+    done: bool,
+}
+
+impl RawMessages {
+    /// Opens a file.
+    pub fn open(path: &Path) -> Result<Self, McapError> {
+        let file = File::open(path).map_err(|source| McapError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file: BufReader::with_capacity(1 << 20, file),
+            // A killed writer leaves no footer and no end magic.
+            reader: LinearReader::new_with_options(
+                LinearReaderOptions::default().with_skip_end_magic(true),
+            ),
+            topics: BTreeMap::new(),
+            truncated: false,
+            done: false,
+        })
+    }
+
+    /// Whether the file ended inside a record (a writer killed mid-write).
+    pub fn truncated(&self) -> bool {
+        self.truncated
+    }
+
+    /// The next message, `None` at the end (or at a torn tail).
+    pub fn next_message(&mut self) -> Result<Option<RawMessage>, McapError> {
+        while !self.done {
+            let event = match self.reader.next_event() {
+                None => {
+                    self.done = true;
+                    return Ok(None);
+                }
+                Some(Err(e)) => {
+                    // A bad record after good ones is a torn tail: stop there.
+                    self.done = true;
+                    self.truncated = true;
+                    if self.topics.is_empty() {
+                        return Err(McapError::Mcap {
+                            path: self.path.clone(),
+                            source: e,
+                        });
+                    }
+                    return Ok(None);
+                }
+                Some(Ok(ev)) => ev,
+            };
+            match event {
+                LinearReadEvent::ReadRequest(n) => {
+                    let buf = self.reader.insert(n);
+                    let got = self.file.read(buf).map_err(|source| McapError::Io {
+                        path: self.path.clone(),
+                        source,
+                    })?;
+                    self.reader.notify_read(got);
+                    if got == 0 {
+                        // End of file before the reader was satisfied: no footer.
+                        self.done = true;
+                        self.truncated = true;
+                        return Ok(None);
+                    }
+                }
+                LinearReadEvent::Record { data, opcode } => {
+                    let record = match ::mcap::parse_record(opcode, data) {
+                        Ok(r) => r,
+                        Err(_) => {
+                            self.done = true;
+                            self.truncated = true;
+                            return Ok(None);
+                        }
+                    };
+                    match record {
+                        Record::Channel(c) => {
+                            self.topics.insert(c.id, c.topic.clone());
+                        }
+                        Record::Message { header, data } => {
+                            let topic =
+                                self.topics
+                                    .get(&header.channel_id)
+                                    .cloned()
+                                    .ok_or_else(|| McapError::Format {
+                                        path: self.path.clone(),
+                                        what: format!(
+                                            "message on channel {} before the channel record",
+                                            header.channel_id
+                                        ),
+                                    })?;
+                            return Ok(Some(RawMessage {
+                                topic,
+                                header,
+                                data: data.into_owned(),
+                            }));
+                        }
+                        Record::Footer(_) | Record::DataEnd(_) => {
+                            self.done = true;
+                            return Ok(None);
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// What to load besides the JSON records.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReadOptions {
+    /// Attach RGB and depth images to the steps.
+    pub images: bool,
+}
+
+/// Streams the episodes of a file.
+pub struct McapEpisodes {
+    raw: RawMessages,
+    options: ReadOptions,
+    current: Option<(EpisodeRecordBuilder, BTreeMap<u64, usize>)>,
+    pending: BTreeMap<u64, Vec<(String, ImageData)>>,
+}
+
+struct EpisodeRecordBuilder {
+    start: crate::schema::EpisodeStart,
+    steps: Vec<StepRecord>,
+}
+
+impl McapEpisodes {
+    /// Opens a file.
+    pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapError> {
+        Ok(Self {
+            raw: RawMessages::open(path)?,
+            options,
+            current: None,
+            pending: BTreeMap::new(),
+        })
+    }
+
+    /// Whether the file ended in a torn record (a killed writer); call after the last episode.
+    pub fn truncated(&self) -> bool {
+        self.raw.truncated() || self.current.is_some()
+    }
+
+    fn format(&self, what: String) -> McapError {
+        McapError::Format {
+            path: self.raw.path.clone(),
+            what,
+        }
+    }
+
+    /// The next complete episode, `None` when there are no more.
+    pub fn next_episode(&mut self) -> Result<Option<EpisodeRecord>, McapError> {
+        while let Some(m) = self.raw.next_message()? {
+            let t = m.header.log_time;
+            match m.topic.as_str() {
+                topics::EPISODE => {
+                    let msg: EpisodeMessage = serde_json::from_slice(&m.data).map_err(|e| {
+                        self.format(format!("/episode message at log time {t}: {e}"))
+                    })?;
+                    match msg {
+                        EpisodeMessage::Start(start) => {
+                            self.pending.clear();
+                            self.current = Some((
+                                EpisodeRecordBuilder {
+                                    start,
+                                    steps: Vec::new(),
+                                },
+                                BTreeMap::new(),
+                            ));
+                        }
+                        EpisodeMessage::End(outcome) => {
+                            let Some((b, _)) = self.current.take() else {
+                                return Err(self.format(format!(
+                                    "/episode end of {} without a start",
+                                    outcome.episode_id
+                                )));
+                            };
+                            return Ok(Some(EpisodeRecord {
+                                start: b.start,
+                                steps: b.steps,
+                                outcome,
+                            }));
+                        }
+                    }
+                }
+                topics::STEP => {
+                    let mut step: StepRecord = serde_json::from_slice(&m.data)
+                        .map_err(|e| self.format(format!("/step message at log time {t}: {e}")))?;
+                    let Some((b, by_time)) = self.current.as_mut() else {
+                        return Err(self.format(format!(
+                            "/step of episode {} outside an episode",
+                            step.episode_id
+                        )));
+                    };
+                    for (topic, img) in self.pending.remove(&t).unwrap_or_default() {
+                        attach(&mut step, &topic, img);
+                    }
+                    by_time.insert(t, b.steps.len());
+                    b.steps.push(step);
+                }
+                topics::RGB | topics::RGB_RAW | topics::DEPTH if self.options.images => {
+                    let img = decode_image(&m).map_err(|e| self.format(e))?;
+                    match self.current.as_mut() {
+                        Some((b, by_time)) => match by_time.get(&t) {
+                            Some(&i) => attach(&mut b.steps[i], &m.topic, img),
+                            None => self.pending.entry(t).or_default().push((m.topic, img)),
+                        },
+                        None => {}
+                    }
+                }
+                topics::GOAL_IMAGE | topics::MAP if self.options.images => {
+                    let img = decode_image(&m).map_err(|e| self.format(e))?;
+                    if let Some((b, _)) = self.current.as_mut() {
+                        if m.topic == topics::MAP {
+                            b.start.map = Some(img);
+                        } else {
+                            b.start.goal_image = Some(img);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok(None)
+    }
+}
+
+impl Iterator for McapEpisodes {
+    type Item = Result<EpisodeRecord, McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_episode().transpose()
+    }
+}
+
+fn attach(step: &mut StepRecord, topic: &str, img: ImageData) {
+    if topic == topics::DEPTH {
+        step.depth = Some(img);
+    } else {
+        step.rgb = Some(img);
+    }
+}
+
+fn decode_image(m: &RawMessage) -> Result<ImageData, String> {
+    let at =
+        |e: &dyn std::fmt::Display| format!("{} at log time {}: {e}", m.topic, m.header.log_time);
+    match m.topic.as_str() {
+        topics::RGB | topics::MAP | topics::GOAL_IMAGE => {
+            let img = fg::CompressedImage::decode(m.data.as_slice()).map_err(|e| at(&e))?;
+            let bytes = img.data.to_vec();
+            let size = image::ImageReader::new(std::io::Cursor::new(&bytes))
+                .with_guessed_format()
+                .map_err(|e| at(&e))?
+                .into_dimensions()
+                .map_err(|e| at(&e))?;
+            Ok(match img.format.as_str() {
+                "png" => ImageData::Png {
+                    width: size.0,
+                    height: size.1,
+                    bytes,
+                },
+                _ => ImageData::Jpeg {
+                    width: size.0,
+                    height: size.1,
+                    bytes,
+                },
+            })
+        }
+        _ => {
+            let img = fg::RawImage::decode(m.data.as_slice()).map_err(|e| at(&e))?;
+            match img.encoding.as_str() {
+                "rgb8" => Ok(ImageData::Rgb {
+                    width: img.width,
+                    height: img.height,
+                    pixels: img.data.to_vec(),
+                }),
+                "32FC1" => Ok(ImageData::Depth {
+                    width: img.width,
+                    height: img.height,
+                    metres: img
+                        .data
+                        .chunks_exact(4)
+                        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                        .collect(),
+                }),
+                other => Err(at(&format!("unsupported raw image encoding {other:?}"))),
+            }
+        }
+    }
+}
+
+/// Reads every complete episode of a file (see [`McapEpisodes`] to stream them instead).
+pub fn read_episodes(path: &Path, options: ReadOptions) -> Result<Vec<EpisodeRecord>, McapError> {
+    McapEpisodes::open(path, options)?.collect()
+}

@@ -1,0 +1,596 @@
+//! The MCAP sink: Foxglove's protobuf schemas for images, calibration, transforms and the scene,
+//! JSON channels (with JSON schemas) for `/episode` and `/step`; zstd chunks with indexes.
+//!
+//! Log times are simulated: step `k` of an episode is at the episode's start plus
+//! `k ×` [`STEP_NS`], and each episode starts [`EPISODE_GAP_NS`] after the previous one ended, so
+//! times grow from 0 across the run and the same run gives the same bytes. Each episode ends its
+//! chunk and flushes, so a killed run keeps every completed episode.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use foxglove::Encode;
+use foxglove::messages as fg;
+use serde::{Deserialize, Serialize};
+
+use crate::schema::{EpisodeOutcome, EpisodeRecord, EpisodeStart, ImageData};
+
+/// Simulated time of one step, nanoseconds.
+pub const STEP_NS: u64 = 100_000_000;
+/// Simulated pause between episodes, nanoseconds.
+pub const EPISODE_GAP_NS: u64 = 1_000_000_000;
+
+/// The channels, in the order the writer creates them (their ids are 1, 2, ... in this order).
+pub mod topics {
+    /// Episode start and end (JSON).
+    pub const EPISODE: &str = "/episode";
+    /// Every step (JSON).
+    pub const STEP: &str = "/step";
+    /// Ego RGB, JPEG or PNG (foxglove.CompressedImage).
+    pub const RGB: &str = "/camera/rgb";
+    /// Ego RGB, raw `rgb8` (foxglove.RawImage), when raw images are recorded.
+    pub const RGB_RAW: &str = "/camera/rgb_raw";
+    /// Depth in metres, `32FC1` (foxglove.RawImage).
+    pub const DEPTH: &str = "/camera/depth";
+    /// Camera intrinsics (foxglove.CameraCalibration), at each episode's start.
+    pub const CALIBRATION: &str = "/camera/calibration";
+    /// world → agent → camera (foxglove.FrameTransform).
+    pub const TF: &str = "/tf";
+    /// Walls and objects as boxes with labels (foxglove.SceneUpdate), at each episode's start.
+    pub const SCENE: &str = "/scene";
+    /// The top-down map (foxglove.CompressedImage), at each episode's start.
+    pub const MAP: &str = "/map";
+    /// ImageNav goal image (foxglove.CompressedImage), at each episode's start.
+    pub const GOAL_IMAGE: &str = "/goal/image";
+}
+
+/// Frame ids used by the transforms and images.
+pub mod frames {
+    /// The house.
+    pub const WORLD: &str = "world";
+    /// The agent's base (Habitat frame: +y up, looking along -z).
+    pub const AGENT: &str = "agent";
+    /// The camera's optical frame (+z forward, +x right, +y down, as Foxglove expects).
+    pub const CAMERA: &str = "camera";
+}
+
+/// A `/episode` message: the start (with the episode's metadata) or the end (with the outcome).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum EpisodeMessage {
+    /// The episode begins.
+    Start(EpisodeStart),
+    /// The episode ended.
+    End(EpisodeOutcome),
+}
+
+/// JSON schema of `/episode`.
+pub const EPISODE_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "zson.Episode",
+  "description": "Episode start (event=start: metadata) or end (event=end: outcome and metrics under Habitat's names)",
+  "type": "object",
+  "required": ["event", "scene_id", "episode_id"],
+  "properties": {
+    "event": {"enum": ["start", "end"]},
+    "scene_id": {"type": "string"},
+    "episode_id": {"type": "string"},
+    "task": {"type": "string"},
+    "goal": {"type": "string"},
+    "goal_category": {"type": ["string", "null"]},
+    "agent": {"type": "string"},
+    "checkpoint": {"type": ["string", "null"]},
+    "goal_encoder": {"type": ["string", "null"]},
+    "config": {"type": "string"},
+    "seed": {"type": "integer"},
+    "start_position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+    "start_rotation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
+    "geodesic_distance": {"type": "number"},
+    "goal_position": {"type": ["array", "null"], "items": {"type": "number"}},
+    "goal_rotation": {"type": ["array", "null"], "items": {"type": "number"}},
+    "camera": {"type": "object", "properties": {"width": {"type": "integer"}, "height": {"type": "integer"}, "focal": {"type": "number"}, "mount_height": {"type": "number"}}},
+    "shortest_path": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+    "goal_embedding": {"type": ["array", "null"], "items": {"type": "number"}},
+    "map_origin": {"type": "array", "items": {"type": "number"}},
+    "map_pixels_per_metre": {"type": "number"},
+    "success": {"type": "number"},
+    "angle_success": {"type": "number"},
+    "spl": {"type": "number"},
+    "soft_spl": {"type": "number"},
+    "distance_to_goal": {"type": ["number", "null"]},
+    "angle_to_goal": {"type": "number"},
+    "collisions.count": {"type": "integer"},
+    "num_steps": {"type": "integer"},
+    "path_length": {"type": "number"},
+    "outcome": {"enum": ["success", "stopped_outside", "step_limit"]}
+  }
+}"#;
+
+/// JSON schema of `/step`.
+pub const STEP_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "zson.Step",
+  "description": "One step: step 0 is the observation after reset, step k the state after the k-th action",
+  "type": "object",
+  "required": ["episode_id", "step", "position", "rotation", "reward", "distance_to_goal"],
+  "properties": {
+    "episode_id": {"type": "string"},
+    "step": {"type": "integer"},
+    "position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+    "rotation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
+    "action": {"type": ["integer", "null"], "description": "0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT"},
+    "action_name": {"type": ["string", "null"]},
+    "reward": {"type": "number"},
+    "reward_terms": {"type": "array", "items": {"type": "number"}, "description": "success, angle_success, progress, angle_progress, slack"},
+    "distance_to_goal": {"type": ["number", "null"]},
+    "angle_to_goal": {"type": "number"},
+    "collided": {"type": "boolean"},
+    "goal_visible": {"type": ["number", "null"]},
+    "room": {"type": ["string", "null"]},
+    "goal_similarity": {"type": ["number", "null"]},
+    "action_probs": {"type": ["array", "null"], "items": {"type": "number"}},
+    "value": {"type": ["number", "null"]}
+  }
+}"#;
+
+/// Errors of the MCAP sink and reader.
+#[derive(Debug, thiserror::Error)]
+pub enum McapError {
+    /// The file could not be opened, created or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The MCAP library refused.
+    #[error("{path}: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: ::mcap::McapError,
+    },
+    /// A message does not follow the schema.
+    #[error("{path}: {what}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// The channel ids, in [`topics`] order.
+#[derive(Debug, Clone, Copy)]
+struct Channels {
+    episode: u16,
+    step: u16,
+    rgb: u16,
+    rgb_raw: u16,
+    depth: u16,
+    calibration: u16,
+    tf: u16,
+    scene: u16,
+    map: u16,
+    goal_image: u16,
+}
+
+/// Writes a run's episodes to one `.mcap` file.
+pub struct McapWriter {
+    path: PathBuf,
+    writer: ::mcap::Writer<BufWriter<File>>,
+    channels: Channels,
+    /// Log time of the next episode's start.
+    clock: u64,
+    sequence: u32,
+}
+
+/// Writer options that make the bytes depend only on the messages: one compression thread
+/// (zstd's multi-threaded output depends on the thread count) and the default chunk size.
+fn write_options() -> ::mcap::WriteOptions {
+    ::mcap::WriteOptions::new()
+        .compression(Some(::mcap::Compression::Zstd))
+        .compression_threads(0)
+        .profile("")
+        .library("zson-record")
+}
+
+impl McapWriter {
+    /// Creates (truncates) the file and declares every schema and channel.
+    pub fn create(path: &Path) -> Result<Self, McapError> {
+        let io = |source| McapError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = File::create(path).map_err(io)?;
+        let mk = |source| McapError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut writer = write_options().create(BufWriter::new(file)).map_err(mk)?;
+        let meta = BTreeMap::new();
+        let json = |w: &mut ::mcap::Writer<_>, name: &str, schema: &str, topic: &str| {
+            let s = w.add_schema(name, "jsonschema", schema.as_bytes())?;
+            w.add_channel(s, topic, "json", &meta)
+        };
+        let episode =
+            json(&mut writer, "zson.Episode", EPISODE_SCHEMA, topics::EPISODE).map_err(mk)?;
+        let step = json(&mut writer, "zson.Step", STEP_SCHEMA, topics::STEP).map_err(mk)?;
+        let proto = |w: &mut ::mcap::Writer<_>, schema: Option<foxglove::Schema>, topic: &str| {
+            let schema = schema.ok_or(::mcap::McapError::UnknownSchema(topic.to_string(), 0))?;
+            let s = w.add_schema(&schema.name, &schema.encoding, &schema.data)?;
+            w.add_channel(s, topic, "protobuf", &BTreeMap::new())
+        };
+        let compressed = fg::CompressedImage::get_schema();
+        let raw = fg::RawImage::get_schema();
+        let channels = Channels {
+            episode,
+            step,
+            rgb: proto(&mut writer, compressed.clone(), topics::RGB).map_err(mk)?,
+            rgb_raw: proto(&mut writer, raw.clone(), topics::RGB_RAW).map_err(mk)?,
+            depth: proto(&mut writer, raw, topics::DEPTH).map_err(mk)?,
+            calibration: proto(
+                &mut writer,
+                fg::CameraCalibration::get_schema(),
+                topics::CALIBRATION,
+            )
+            .map_err(mk)?,
+            tf: proto(&mut writer, fg::FrameTransform::get_schema(), topics::TF).map_err(mk)?,
+            scene: proto(&mut writer, fg::SceneUpdate::get_schema(), topics::SCENE).map_err(mk)?,
+            map: proto(&mut writer, compressed.clone(), topics::MAP).map_err(mk)?,
+            goal_image: proto(&mut writer, compressed, topics::GOAL_IMAGE).map_err(mk)?,
+        };
+        Ok(Self {
+            path: path.to_path_buf(),
+            writer,
+            channels,
+            clock: 0,
+            sequence: 0,
+        })
+    }
+
+    fn mcap_err(&self, source: ::mcap::McapError) -> McapError {
+        McapError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn put(&mut self, channel: u16, time: u64, data: &[u8]) -> Result<(), McapError> {
+        let header = ::mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time: time,
+            publish_time: time,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| self.mcap_err(e))
+    }
+
+    fn put_proto(&mut self, channel: u16, time: u64, msg: &impl Encode) -> Result<(), McapError> {
+        let mut buf = Vec::with_capacity(msg.encoded_len().unwrap_or(64));
+        msg.encode(&mut buf).map_err(|e| McapError::Format {
+            path: self.path.clone(),
+            what: format!("encoding a protobuf message: {e}"),
+        })?;
+        self.put(channel, time, &buf)
+    }
+
+    fn put_json(
+        &mut self,
+        channel: u16,
+        time: u64,
+        value: &impl Serialize,
+    ) -> Result<(), McapError> {
+        let text = serde_json::to_vec(value).map_err(|e| McapError::Format {
+            path: self.path.clone(),
+            what: format!("encoding JSON: {e}"),
+        })?;
+        self.put(channel, time, &text)
+    }
+
+    /// Appends one episode, ends its chunk and flushes the file.
+    pub fn write(&mut self, ep: &EpisodeRecord) -> Result<(), McapError> {
+        let t0 = self.clock;
+        let c = self.channels;
+        let start = &ep.start;
+        let ts = |t: u64| Some(timestamp(t));
+        self.put_json(c.episode, t0, &EpisodeMessage::Start(start.clone()))?;
+        let cam = &start.camera;
+        let (w, h, f) = (
+            f64::from(cam.width),
+            f64::from(cam.height),
+            f64::from(cam.focal),
+        );
+        let (cx, cy) = (w / 2.0, h / 2.0);
+        self.put_proto(
+            c.calibration,
+            t0,
+            &fg::CameraCalibration {
+                timestamp: ts(t0),
+                frame_id: frames::CAMERA.into(),
+                width: cam.width,
+                height: cam.height,
+                distortion_model: "plumb_bob".into(),
+                d: vec![0.0; 5],
+                k: vec![f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+                r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                p: vec![f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            },
+        )?;
+        // The camera is fixed on the agent: Habitat's camera looks along -z with +y up; the
+        // optical frame looks along +z with +y down, a half turn about x.
+        self.put_proto(
+            c.tf,
+            t0,
+            &fg::FrameTransform {
+                timestamp: ts(t0),
+                parent_frame_id: frames::AGENT.into(),
+                child_frame_id: frames::CAMERA.into(),
+                translation: Some(vec3([0.0, cam.mount_height, 0.0])),
+                rotation: Some(fg::Quaternion {
+                    x: 1.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 0.0,
+                }),
+            },
+        )?;
+        self.put_proto(c.scene, t0, &scene_update(start, t0))?;
+        if let Some(img) = &start.map {
+            self.put_image(c.map, c.map, t0, img, frames::WORLD)?;
+        }
+        if let Some(img) = &start.goal_image {
+            self.put_image(c.goal_image, c.goal_image, t0, img, frames::CAMERA)?;
+        }
+        let mut t = t0;
+        for s in &ep.steps {
+            t = t0 + u64::from(s.step) * STEP_NS;
+            self.put_proto(
+                c.tf,
+                t,
+                &fg::FrameTransform {
+                    timestamp: ts(t),
+                    parent_frame_id: frames::WORLD.into(),
+                    child_frame_id: frames::AGENT.into(),
+                    translation: Some(vec3(s.position)),
+                    rotation: Some(fg::Quaternion {
+                        x: f64::from(s.rotation[0]),
+                        y: f64::from(s.rotation[1]),
+                        z: f64::from(s.rotation[2]),
+                        w: f64::from(s.rotation[3]),
+                    }),
+                },
+            )?;
+            if let Some(img) = &s.rgb {
+                self.put_image(c.rgb, c.rgb_raw, t, img, frames::CAMERA)?;
+            }
+            if let Some(img) = &s.depth {
+                self.put_image(c.depth, c.depth, t, img, frames::CAMERA)?;
+            }
+            self.put_json(c.step, t, s)?;
+        }
+        self.put_json(c.episode, t, &EpisodeMessage::End(ep.outcome.clone()))?;
+        self.clock = t + EPISODE_GAP_NS;
+        self.writer.flush().map_err(|e| self.mcap_err(e))
+    }
+
+    /// An image on `compressed` (JPEG, PNG) or `raw` (RGB, depth).
+    fn put_image(
+        &mut self,
+        compressed: u16,
+        raw: u16,
+        t: u64,
+        img: &ImageData,
+        frame: &str,
+    ) -> Result<(), McapError> {
+        let timestamp = Some(timestamp(t));
+        match img {
+            ImageData::Jpeg { bytes, .. } | ImageData::Png { bytes, .. } => {
+                let format = if matches!(img, ImageData::Jpeg { .. }) {
+                    "jpeg"
+                } else {
+                    "png"
+                };
+                self.put_proto(
+                    compressed,
+                    t,
+                    &fg::CompressedImage {
+                        timestamp,
+                        frame_id: frame.into(),
+                        data: bytes.clone().into(),
+                        format: format.into(),
+                    },
+                )
+            }
+            ImageData::Rgb {
+                width,
+                height,
+                pixels,
+            } => self.put_proto(
+                raw,
+                t,
+                &fg::RawImage {
+                    timestamp,
+                    frame_id: frame.into(),
+                    width: *width,
+                    height: *height,
+                    encoding: "rgb8".into(),
+                    step: width * 3,
+                    data: pixels.clone().into(),
+                },
+            ),
+            ImageData::Depth {
+                width,
+                height,
+                metres,
+            } => {
+                let data: Vec<u8> = metres.iter().flat_map(|d| d.to_le_bytes()).collect();
+                self.put_proto(
+                    raw,
+                    t,
+                    &fg::RawImage {
+                        timestamp,
+                        frame_id: frame.into(),
+                        width: *width,
+                        height: *height,
+                        encoding: "32FC1".into(),
+                        step: width * 4,
+                        data: data.into(),
+                    },
+                )
+            }
+        }
+    }
+
+    /// Copies a message of a file this writer made earlier, unchanged (for `--resume`).
+    pub fn copy(
+        &mut self,
+        header: &::mcap::records::MessageHeader,
+        data: &[u8],
+    ) -> Result<(), McapError> {
+        self.sequence = header.sequence.wrapping_add(1);
+        self.clock = header.log_time + EPISODE_GAP_NS;
+        self.writer
+            .write_to_known_channel(header, data)
+            .map_err(|e| self.mcap_err(e))
+    }
+
+    /// Ends the chunk in progress and flushes (after copied episodes).
+    pub fn flush(&mut self) -> Result<(), McapError> {
+        self.writer.flush().map_err(|e| self.mcap_err(e))
+    }
+
+    /// Writes the summary (indexes, statistics) and the footer.
+    pub fn finish(mut self) -> Result<(), McapError> {
+        self.writer.finish().map_err(|e| self.mcap_err(e))?;
+        Ok(())
+    }
+}
+
+fn timestamp(t: u64) -> fg::Timestamp {
+    fg::Timestamp::new((t / 1_000_000_000) as u32, (t % 1_000_000_000) as u32)
+}
+
+fn vec3(p: [f32; 3]) -> fg::Vector3 {
+    fg::Vector3 {
+        x: f64::from(p[0]),
+        y: f64::from(p[1]),
+        z: f64::from(p[2]),
+    }
+}
+
+/// Walls and objects as cubes with their labels, in the world frame.
+fn scene_update(start: &EpisodeStart, t: u64) -> fg::SceneUpdate {
+    let mut cubes = Vec::with_capacity(start.boxes.len());
+    let mut texts = Vec::new();
+    for b in &start.boxes {
+        let (s, c) = (b.yaw * 0.5).sin_cos();
+        let pose = fg::Pose {
+            position: Some(vec3(b.center)),
+            orientation: Some(fg::Quaternion {
+                x: 0.0,
+                y: f64::from(s),
+                z: 0.0,
+                w: f64::from(c),
+            }),
+        };
+        let color = fg::Color {
+            r: f64::from(b.color[0]) / 255.0,
+            g: f64::from(b.color[1]) / 255.0,
+            b: f64::from(b.color[2]) / 255.0,
+            a: if b.label == "wall" { 0.6 } else { 1.0 },
+        };
+        if b.label != "wall" {
+            texts.push(fg::TextPrimitive {
+                pose: Some(fg::Pose {
+                    position: Some(vec3([
+                        b.center[0],
+                        b.center[1] + b.half_size[1] + 0.1,
+                        b.center[2],
+                    ])),
+                    orientation: None,
+                }),
+                billboard: true,
+                font_size: 14.0,
+                scale_invariant: true,
+                color: Some(fg::Color {
+                    r: 1.0,
+                    g: 1.0,
+                    b: 1.0,
+                    a: 1.0,
+                }),
+                text: b.label.clone(),
+            });
+        }
+        cubes.push(fg::CubePrimitive {
+            pose: Some(pose),
+            size: Some(vec3([
+                b.half_size[0] * 2.0,
+                b.half_size[1] * 2.0,
+                b.half_size[2] * 2.0,
+            ])),
+            color: Some(color),
+        });
+    }
+    fg::SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![fg::SceneEntity {
+            timestamp: Some(timestamp(t)),
+            frame_id: frames::WORLD.into(),
+            id: format!("{}/{}", start.scene_id, start.episode_id),
+            lifetime: None,
+            frame_locked: false,
+            metadata: Vec::new(),
+            cubes,
+            texts,
+            ..Default::default()
+        }],
+    }
+}
+
+/// Copies the first `n` complete episodes of an `.mcap` this writer made into `to` (for
+/// `--resume`), message for message and chunk for chunk, and returns their keys
+/// `(scene_id, episode_id)` in order.
+pub fn copy_episodes(
+    from: &Path,
+    to: &mut McapWriter,
+    n: usize,
+) -> Result<Vec<(String, String)>, McapError> {
+    let mut raw = crate::mcap_reader::RawMessages::open(from)?;
+    let mut keys = Vec::new();
+    let mut buffered: Vec<crate::mcap_reader::RawMessage> = Vec::new();
+    while keys.len() < n {
+        let Some(m) = raw.next_message()? else { break };
+        let end = if m.topic == topics::EPISODE {
+            match serde_json::from_slice::<EpisodeMessage>(&m.data) {
+                Ok(EpisodeMessage::End(o)) => Some((o.scene_id, o.episode_id)),
+                Ok(EpisodeMessage::Start(_)) => None,
+                Err(e) => {
+                    return Err(McapError::Format {
+                        path: from.to_path_buf(),
+                        what: format!("/episode message: {e}"),
+                    });
+                }
+            }
+        } else {
+            None
+        };
+        buffered.push(m);
+        if let Some(key) = end {
+            // Only whole episodes are copied, each ending its chunk as when it was written.
+            for m in buffered.drain(..) {
+                to.copy(&m.header, &m.data)?;
+            }
+            to.flush()?;
+            keys.push(key);
+        }
+    }
+    Ok(keys)
+}

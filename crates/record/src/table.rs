@@ -1,0 +1,287 @@
+//! `episodes.parquet`: one row per episode with its key, goal, agent and every metric under
+//! Habitat's names — the hand-off to polars, Python and the notebooks.
+//!
+//! Parquet files cannot be appended to, so the table is rewritten (to a temporary file, then
+//! renamed) after every episode: a killed run leaves the table of every completed episode.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+
+use crate::schema::{EpisodeOutcome, EpisodeRecord};
+
+/// One row of the table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeRow {
+    /// Position of the episode in the run (before sharding).
+    pub run_index: u64,
+    /// Scene id.
+    pub scene_id: String,
+    /// Episode id.
+    pub episode_id: String,
+    /// "objectnav" or "imagenav".
+    pub task: String,
+    /// The goal text.
+    pub goal: String,
+    /// The goal category (ObjectNav).
+    pub goal_category: Option<String>,
+    /// Agent name.
+    pub agent: String,
+    /// The agent's checkpoint.
+    pub checkpoint: Option<String>,
+    /// The goal encoder.
+    pub goal_encoder: Option<String>,
+    /// Agent configuration.
+    pub config: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Geodesic start-to-goal distance.
+    pub geodesic_distance: f32,
+    /// The outcome and metrics.
+    pub outcome: EpisodeOutcome,
+}
+
+impl EpisodeRow {
+    /// The row of a recorded episode.
+    pub fn of(ep: &EpisodeRecord, run_index: u64) -> Self {
+        let s = &ep.start;
+        Self {
+            run_index,
+            scene_id: s.scene_id.clone(),
+            episode_id: s.episode_id.clone(),
+            task: s.task.clone(),
+            goal: s.goal.clone(),
+            goal_category: s.goal_category.clone(),
+            agent: s.agent.clone(),
+            checkpoint: s.checkpoint.clone(),
+            goal_encoder: s.goal_encoder.clone(),
+            config: s.config.clone(),
+            seed: s.seed,
+            geodesic_distance: s.geodesic_distance,
+            outcome: ep.outcome.clone(),
+        }
+    }
+}
+
+/// Errors of the table.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    /// The file could not be written or renamed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// Polars refused.
+    #[error("{path}: {source}")]
+    Polars {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: PolarsError,
+    },
+}
+
+/// The table's columns, in order.
+pub const COLUMNS: [&str; 22] = [
+    "run_index",
+    "scene_id",
+    "episode_id",
+    "task",
+    "goal",
+    "goal_category",
+    "agent",
+    "checkpoint",
+    "goal_encoder",
+    "config",
+    "seed",
+    "geodesic_distance",
+    "success",
+    "angle_success",
+    "spl",
+    "soft_spl",
+    "distance_to_goal",
+    "angle_to_goal",
+    "collisions.count",
+    "num_steps",
+    "path_length",
+    "outcome",
+];
+
+/// The rows as a polars frame with [`COLUMNS`].
+pub fn to_frame(rows: &[EpisodeRow]) -> PolarsResult<DataFrame> {
+    let s = |f: fn(&EpisodeRow) -> String| rows.iter().map(f).collect::<Vec<_>>();
+    let o = |f: fn(&EpisodeRow) -> Option<String>| rows.iter().map(f).collect::<Vec<_>>();
+    let x = |f: fn(&EpisodeOutcome) -> f32| rows.iter().map(|r| f(&r.outcome)).collect::<Vec<_>>();
+    let n = |f: fn(&EpisodeOutcome) -> u32| rows.iter().map(|r| f(&r.outcome)).collect::<Vec<_>>();
+    let cols = [
+        Column::new(
+            "run_index".into(),
+            rows.iter().map(|r| r.run_index).collect::<Vec<_>>(),
+        ),
+        Column::new("scene_id".into(), s(|r| r.scene_id.clone())),
+        Column::new("episode_id".into(), s(|r| r.episode_id.clone())),
+        Column::new("task".into(), s(|r| r.task.clone())),
+        Column::new("goal".into(), s(|r| r.goal.clone())),
+        Column::new("goal_category".into(), o(|r| r.goal_category.clone())),
+        Column::new("agent".into(), s(|r| r.agent.clone())),
+        Column::new("checkpoint".into(), o(|r| r.checkpoint.clone())),
+        Column::new("goal_encoder".into(), o(|r| r.goal_encoder.clone())),
+        Column::new("config".into(), s(|r| r.config.clone())),
+        Column::new(
+            "seed".into(),
+            rows.iter().map(|r| r.seed).collect::<Vec<_>>(),
+        ),
+        Column::new(
+            "geodesic_distance".into(),
+            rows.iter().map(|r| r.geodesic_distance).collect::<Vec<_>>(),
+        ),
+        Column::new("success".into(), x(|o| o.success)),
+        Column::new("angle_success".into(), x(|o| o.angle_success)),
+        Column::new("spl".into(), x(|o| o.spl)),
+        Column::new("soft_spl".into(), x(|o| o.soft_spl)),
+        Column::new("distance_to_goal".into(), x(|o| o.distance_to_goal)),
+        Column::new("angle_to_goal".into(), x(|o| o.angle_to_goal)),
+        Column::new("collisions.count".into(), n(|o| o.collisions)),
+        Column::new("num_steps".into(), n(|o| o.num_steps)),
+        Column::new("path_length".into(), x(|o| o.path_length)),
+        Column::new(
+            "outcome".into(),
+            rows.iter()
+                .map(|r| r.outcome.outcome.clone())
+                .collect::<Vec<_>>(),
+        ),
+    ];
+    DataFrame::new_infer_height(cols.to_vec())
+}
+
+/// Writes the table atomically: a temporary file beside `path`, then a rename.
+pub fn write_table(path: &Path, rows: &[EpisodeRow]) -> Result<(), TableError> {
+    let pe = |source| TableError::Polars {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut df = to_frame(rows).map_err(pe)?;
+    let tmp = path.with_extension("parquet.tmp");
+    let io = |source| TableError::Io {
+        path: tmp.clone(),
+        source,
+    };
+    let file = File::create(&tmp).map_err(io)?;
+    ParquetWriter::new(file)
+        .with_compression(ParquetCompression::Zstd(None))
+        .with_statistics(StatisticsOptions::full())
+        .finish(&mut df)
+        .map_err(pe)?;
+    std::fs::rename(&tmp, path).map_err(|source| TableError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Reads a table written by [`write_table`].
+pub fn read_table(path: &Path) -> Result<Vec<EpisodeRow>, TableError> {
+    let pe = |source| TableError::Polars {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::open(path).map_err(|source| TableError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let df = ParquetReader::new(file).finish().map_err(pe)?;
+    from_frame(&df).map_err(pe)
+}
+
+/// The rows of a frame with the table's columns.
+pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
+    let text = |name: &str| -> PolarsResult<Vec<Option<String>>> {
+        Ok(df
+            .column(name)?
+            .str()?
+            .iter()
+            .map(|v| v.map(str::to_string))
+            .collect())
+    };
+    let f32s = |name: &str| -> PolarsResult<Vec<f32>> {
+        Ok(df
+            .column(name)?
+            .cast(&DataType::Float32)?
+            .f32()?
+            .iter()
+            .map(|v| v.unwrap_or(f32::NAN))
+            .collect())
+    };
+    let u64s = |name: &str| -> PolarsResult<Vec<u64>> {
+        Ok(df
+            .column(name)?
+            .cast(&DataType::UInt64)?
+            .u64()?
+            .iter()
+            .map(|v| v.unwrap_or(0))
+            .collect())
+    };
+    let run_index = u64s("run_index")?;
+    let (scene, episode, task, goal) = (
+        text("scene_id")?,
+        text("episode_id")?,
+        text("task")?,
+        text("goal")?,
+    );
+    let (category, agent, checkpoint, encoder, config) = (
+        text("goal_category")?,
+        text("agent")?,
+        text("checkpoint")?,
+        text("goal_encoder")?,
+        text("config")?,
+    );
+    let seed = u64s("seed")?;
+    let geo = f32s("geodesic_distance")?;
+    let (success, angle_success, spl, soft_spl) = (
+        f32s("success")?,
+        f32s("angle_success")?,
+        f32s("spl")?,
+        f32s("soft_spl")?,
+    );
+    let (dist, angle) = (f32s("distance_to_goal")?, f32s("angle_to_goal")?);
+    let (collisions, steps, path) = (
+        u64s("collisions.count")?,
+        u64s("num_steps")?,
+        f32s("path_length")?,
+    );
+    let outcome = text("outcome")?;
+    let get = |v: &[Option<String>], i: usize| v[i].clone().unwrap_or_default();
+    Ok((0..df.height())
+        .map(|i| EpisodeRow {
+            run_index: run_index[i],
+            scene_id: get(&scene, i),
+            episode_id: get(&episode, i),
+            task: get(&task, i),
+            goal: get(&goal, i),
+            goal_category: category[i].clone(),
+            agent: get(&agent, i),
+            checkpoint: checkpoint[i].clone(),
+            goal_encoder: encoder[i].clone(),
+            config: get(&config, i),
+            seed: seed[i],
+            geodesic_distance: geo[i],
+            outcome: EpisodeOutcome {
+                scene_id: get(&scene, i),
+                episode_id: get(&episode, i),
+                success: success[i],
+                angle_success: angle_success[i],
+                spl: spl[i],
+                soft_spl: soft_spl[i],
+                distance_to_goal: dist[i],
+                angle_to_goal: angle[i],
+                collisions: collisions[i] as u32,
+                num_steps: steps[i] as u32,
+                path_length: path[i],
+                outcome: get(&outcome, i),
+            },
+        })
+        .collect())
+}

@@ -1,0 +1,142 @@
+#!/usr/bin/env python3
+"""Read one episode (recording) out of a multi-recording zson `.rrd` file.
+
+Usage: read_rrd.py PATH RECORDING_ID
+
+Prints JSON:
+  {"recordings": [{"id", "name"}...],       # every recording in the file, in file order
+   "steps": [...],                          # union of `step` values of the entities below, sorted
+   "rgb_sizes", "rgb_sha256",               # EncodedImage:blob at world/agent/camera/rgb
+   "translations", "rotations",             # Transform3D at world/agent ([x,y,z], [x,y,z,w])
+   "reward", "distance_to_goal"}            # Scalars at metrics/*
+Arrays are aligned with "steps"; a step where an entity has no row gives null.
+
+Works with rerun-sdk 0.36 (no `rerun.dataframe` any more). Uses `rerun.experimental.RrdReader`
+and plain pyarrow: offline, no server, no network port, no `datafusion` dependency.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from typing import Any
+
+import pyarrow as pa
+import rerun.experimental as rrx
+
+TIMELINE = "step"
+PROPERTIES = "/__properties"
+RGB = ("/world/agent/camera/rgb", "EncodedImage:blob")
+TRANSLATION = ("/world/agent", "Transform3D:translation")
+ROTATION = ("/world/agent", "Transform3D:quaternion")
+REWARD = ("/metrics/reward", "Scalars:scalars")
+DIST = ("/metrics/distance_to_goal", "Scalars:scalars")
+
+
+def _column(rb: pa.RecordBatch, component: str) -> pa.Array | None:
+    """The column of `component` (e.g. "Scalars:scalars"), found by its rerun metadata or name."""
+    for i, field in enumerate(rb.schema):
+        meta = field.metadata or {}
+        if meta.get(b"rerun:component") == component.encode() or field.name == component:
+            return rb.column(i)
+    return None
+
+
+def _row_ids(rb: pa.RecordBatch) -> list[bytes]:
+    for i, field in enumerate(rb.schema):
+        if (field.metadata or {}).get(b"rerun:kind") == b"control":
+            return rb.column(i).to_pylist()
+    return [b""] * rb.num_rows
+
+
+def _stream(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> rrx.LazyChunkStream:
+    """Chunks of one recording: lazily through the footer's manifest when the file has one,
+    else (an interrupted run, no footer) by scanning the whole file."""
+    try:
+        return reader.store(store=entry).stream()
+    except Exception:  # noqa: BLE001 - legacy / footer-less RRD
+        return reader.stream(store=entry)
+
+
+def recording_name(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> str | None:
+    """`RecordingInfo:name`, a static component of the `/__properties` entity (None if never sent)."""
+    name = None
+    for chunk in _stream(reader, entry).filter(content=PROPERTIES, components="RecordingInfo:name"):
+        col = _column(chunk.to_record_batch(), "RecordingInfo:name")
+        for cell in col.to_pylist() if col is not None else []:
+            if cell:
+                name = cell[-1]  # latest write wins
+    return name
+
+
+def read_columns(
+    reader: rrx.RrdReader, entry: rrx.StoreEntry, wanted: list[tuple[str, str]]
+) -> dict[tuple[str, str], dict[int, Any]]:
+    """For each (entity, component): {step: cell}, cell being the component batch of that row
+    (a Python list). Several rows at one step: the last-logged one (highest RowId) wins."""
+    entities = sorted({e for e, _ in wanted})
+    stream = _stream(reader, entry).filter(
+        content=entities, has_timeline=TIMELINE, components=sorted({c for _, c in wanted})
+    )
+    rows: dict[tuple[str, str], dict[int, tuple[bytes, Any]]] = {w: {} for w in wanted}
+    for chunk in stream:
+        rb = chunk.to_record_batch()
+        steps = _column(rb, TIMELINE)
+        if steps is None:
+            continue
+        steps = steps.to_pylist()
+        rids = _row_ids(rb)
+        for ent, comp in wanted:
+            if ent != chunk.entity_path:
+                continue
+            col = _column(rb, comp)
+            if col is None:
+                continue
+            out = rows[(ent, comp)]
+            for step, rid, cell in zip(steps, rids, col.to_pylist()):
+                if cell is None:  # component not logged in this row
+                    continue
+                if step not in out or out[step][0] <= rid:
+                    out[step] = (rid, cell)
+    return {w: {s: v for s, (_, v) in d.items()} for w, d in rows.items()}
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 3:
+        print(__doc__, file=sys.stderr)
+        return 2
+    path, rec_id = argv[1], argv[2]
+    reader = rrx.RrdReader(path)
+    entries = reader.recordings()
+    recordings = [{"id": e.recording_id, "name": recording_name(reader, e)} for e in entries]
+    entry = next((e for e in entries if e.recording_id == rec_id), None)
+    if entry is None:
+        print(f"no recording {rec_id!r} in {path}; have {[e.recording_id for e in entries]}", file=sys.stderr)
+        return 1
+
+    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST]
+    cols = read_columns(reader, entry, wanted)
+    steps = sorted(set().union(*(cols[w].keys() for w in wanted)))
+
+    def first(w: tuple[str, str]) -> list[Any]:  # first instance of each row's batch
+        return [cols[w][s][0] if cols[w].get(s) else None for s in steps]
+
+    blobs = [bytes(b) if b is not None else None for b in first(RGB)]
+    result = {
+        "recordings": recordings,
+        "steps": steps,
+        "rgb_sizes": [len(b) if b is not None else None for b in blobs],
+        "rgb_sha256": [hashlib.sha256(b).hexdigest() if b is not None else None for b in blobs],
+        "translations": first(TRANSLATION),
+        "rotations": first(ROTATION),
+        "reward": first(REWARD),
+        "distance_to_goal": first(DIST),
+    }
+    json.dump(result, sys.stdout)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
