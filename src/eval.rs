@@ -244,17 +244,19 @@ fn encode_rgb(frame: &Frame, opts: &EvalOptions) -> Result<ImageData> {
     })
 }
 
+/// The record of the state after `taken` (the decision and its reward; `None` after reset).
 fn step_record(
     ep: &Episode,
-    step: u32,
     obs: &Observation,
-    action: Option<u8>,
-    reward: f32,
     info: &StepInfo,
-    decision: Option<&policy::Decision>,
+    taken: Option<(&policy::Decision, f32)>,
     opts: &EvalOptions,
 ) -> Result<StepRecord> {
     let t = &info.reward_terms;
+    let step = info.num_steps;
+    let decision = taken.map(|(d, _)| d);
+    let action = decision.map(|d| d.action.id());
+    let reward = taken.map_or(0.0, |(_, r)| r);
     let images = opts.records_images();
     Ok(StepRecord {
         episode_id: ep.episode_id.clone(),
@@ -423,18 +425,15 @@ impl Worker<'_> {
             map_pixels_per_metre: MapStyle::default().pixels_per_metre,
         };
         let info = env.info().cloned().context("reset gave no info")?;
-        let mut steps = vec![step_record(ep, 0, &obs, None, 0.0, &info, None, opts)?];
+        let mut steps = vec![step_record(ep, &obs, &info, None, opts)?];
         let last = loop {
             let decision = self.agent.act(&obs, env);
             let r = env.step(decision.action)?;
             steps.push(step_record(
                 ep,
-                r.info.num_steps,
                 &r.observation,
-                Some(decision.action.id()),
-                r.reward,
                 &r.info,
-                Some(&decision),
+                Some((&decision, r.reward)),
                 opts,
             )?);
             obs = r.observation;

@@ -10,3 +10,6 @@ pub mod rrd;
 pub mod schema;
 pub mod table;
 pub mod tools;
+
+#[cfg(test)]
+pub(crate) mod fixture;

@@ -2,7 +2,7 @@
 //!
 //! It reads the file front to back (no index needed), so it also reads files whose writer was
 //! killed: every episode whose end message was written comes back, and [`McapEpisodes::truncated`]
-//! says whether a torn tail was met. It relies on the topics and JSON messages only, so a file
+//! says whether the file ended before its footer. It relies on the topics and JSON messages only, so a file
 //! written by another producer in the same schema (for example Python's `mcap` package) reads too.
 
 use std::collections::BTreeMap;
@@ -36,6 +36,7 @@ pub struct RawMessages {
     reader: LinearReader,
     topics: BTreeMap<u16, String>,
     truncated: bool,
+    footer: bool,
     done: bool,
 }
 
@@ -55,13 +56,14 @@ impl RawMessages {
             ),
             topics: BTreeMap::new(),
             truncated: false,
+            footer: false,
             done: false,
         })
     }
 
-    /// Whether the file ended inside a record (a writer killed mid-write).
+    /// Whether the file ended before its footer (its writer was killed or is still writing).
     pub fn truncated(&self) -> bool {
-        self.truncated
+        self.truncated || !self.footer
     }
 
     /// The next message, `None` at the end (or at a torn tail).
@@ -132,7 +134,8 @@ impl RawMessages {
                                 data: data.into_owned(),
                             }));
                         }
-                        Record::Footer(_) | Record::DataEnd(_) => {
+                        Record::Footer(_) => {
+                            self.footer = true;
                             self.done = true;
                             return Ok(None);
                         }
@@ -176,7 +179,7 @@ impl McapEpisodes {
         })
     }
 
-    /// Whether the file ended in a torn record (a killed writer); call after the last episode.
+    /// Whether the file ended before its footer (a killed writer); call after the last episode.
     pub fn truncated(&self) -> bool {
         self.raw.truncated() || self.current.is_some()
     }
@@ -202,7 +205,7 @@ impl McapEpisodes {
                             self.pending.clear();
                             self.current = Some((
                                 EpisodeRecordBuilder {
-                                    start,
+                                    start: *start,
                                     steps: Vec::new(),
                                 },
                                 BTreeMap::new(),
@@ -240,12 +243,11 @@ impl McapEpisodes {
                 }
                 topics::RGB | topics::RGB_RAW | topics::DEPTH if self.options.images => {
                     let img = decode_image(&m).map_err(|e| self.format(e))?;
-                    match self.current.as_mut() {
-                        Some((b, by_time)) => match by_time.get(&t) {
+                    if let Some((b, by_time)) = self.current.as_mut() {
+                        match by_time.get(&t) {
                             Some(&i) => attach(&mut b.steps[i], &m.topic, img),
                             None => self.pending.entry(t).or_default().push((m.topic, img)),
-                        },
-                        None => {}
+                        }
                     }
                 }
                 topics::GOAL_IMAGE | topics::MAP if self.options.images => {
@@ -332,4 +334,102 @@ fn decode_image(m: &RawMessage) -> Result<ImageData, String> {
 /// Reads every complete episode of a file (see [`McapEpisodes`] to stream them instead).
 pub fn read_episodes(path: &Path, options: ReadOptions) -> Result<Vec<EpisodeRecord>, McapError> {
     McapEpisodes::open(path, options)?.collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixture;
+    use crate::mcap_writer::{McapWriter, copy_episodes};
+
+    fn write(path: &Path, eps: &[EpisodeRecord]) {
+        let mut w = McapWriter::create(path).unwrap();
+        for e in eps {
+            w.write(e).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn episodes_come_back_as_written_with_images() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let eps = vec![fixture::episode("s/0", 0, 5), fixture::episode("s/1", 3, 2)];
+        write(&path, &eps);
+        let back = read_episodes(&path, ReadOptions { images: true }).unwrap();
+        assert_eq!(back.len(), 2);
+        for (a, b) in eps.iter().zip(&back) {
+            // Boxes travel as a SceneUpdate, not in the JSON: the rest is exact.
+            let mut want = a.clone();
+            want.start.boxes.clear();
+            assert_eq!(b, &want);
+        }
+        let mut r = McapEpisodes::open(&path, ReadOptions::default()).unwrap();
+        let plain: Vec<_> = r.by_ref().collect::<Result<_, _>>().unwrap();
+        assert!(!r.truncated(), "a finished file has its footer");
+        assert!(plain[0].steps.iter().all(|s| s.rgb.is_none()));
+        assert_eq!(plain[0].steps.len(), 6);
+    }
+
+    #[test]
+    fn a_torn_file_gives_back_every_complete_episode() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 4)).collect();
+        let mut w = McapWriter::create(&path).unwrap();
+        w.write(&eps[0]).unwrap();
+        w.write(&eps[1]).unwrap();
+        // Each episode is flushed to the file when written: this is what a kill now leaves.
+        let prefix = std::fs::metadata(&path).unwrap().len() as usize;
+        w.write(&eps[2]).unwrap();
+        let third = std::fs::metadata(&path).unwrap().len() as usize;
+        w.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        for (cut, want) in [
+            (prefix, 2),
+            (prefix + 1, 2),
+            ((prefix + third) / 2, 2),
+            (third, 3),
+            (bytes.len() - 30, 3),
+        ] {
+            let torn = dir.path().join("torn.mcap");
+            std::fs::write(&torn, &bytes[..cut]).unwrap();
+            let mut r = McapEpisodes::open(&torn, ReadOptions { images: true }).unwrap();
+            let got: Vec<_> = r.by_ref().collect::<Result<_, _>>().unwrap();
+            assert_eq!(got.len(), want, "cut at {cut} of {}", bytes.len());
+            assert_eq!(got[1], {
+                let mut e = eps[1].clone();
+                e.start.boxes.clear();
+                e
+            });
+            assert!(r.truncated(), "cut at {cut}: no footer");
+        }
+    }
+
+    #[test]
+    fn copying_episodes_gives_the_same_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 30)).collect();
+        let full = dir.path().join("full.mcap");
+        write(&full, &eps);
+        let copy = dir.path().join("copy.mcap");
+        let mut w = McapWriter::create(&copy).unwrap();
+        let keys = copy_episodes(&full, &mut w, 2).unwrap();
+        assert_eq!(
+            keys,
+            vec![("s/0".into(), "0".into()), ("s/0".into(), "1".into())]
+        );
+        w.write(&eps[2]).unwrap();
+        w.finish().unwrap();
+        assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&copy).unwrap());
+    }
+
+    #[test]
+    fn not_an_mcap_is_an_error_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.mcap");
+        std::fs::write(&path, b"hello, this is not an mcap file at all").unwrap();
+        let e = read_episodes(&path, ReadOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("x.mcap"), "{e}");
+    }
 }

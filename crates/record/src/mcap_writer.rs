@@ -61,7 +61,7 @@ pub mod frames {
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum EpisodeMessage {
     /// The episode begins.
-    Start(EpisodeStart),
+    Start(Box<EpisodeStart>),
     /// The episode ended.
     End(EpisodeOutcome),
 }
@@ -301,7 +301,11 @@ impl McapWriter {
         let c = self.channels;
         let start = &ep.start;
         let ts = |t: u64| Some(timestamp(t));
-        self.put_json(c.episode, t0, &EpisodeMessage::Start(start.clone()))?;
+        self.put_json(
+            c.episode,
+            t0,
+            &EpisodeMessage::Start(Box::new(start.clone())),
+        )?;
         let cam = &start.camera;
         let (w, h, f) = (
             f64::from(cam.width),
@@ -593,4 +597,88 @@ pub fn copy_episodes(
         }
     }
     Ok(keys)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixture;
+
+    fn keys(v: &serde_json::Value) -> Vec<String> {
+        v.as_object().unwrap().keys().cloned().collect()
+    }
+
+    #[test]
+    fn json_schemas_name_every_field_written() {
+        let ep = fixture::episode("s/0", 0, 2);
+        let step_schema: serde_json::Value = serde_json::from_str(STEP_SCHEMA).unwrap();
+        let props = &step_schema["properties"];
+        for k in keys(&serde_json::to_value(&ep.steps[1]).unwrap()) {
+            assert!(
+                props.get(&k).is_some(),
+                "/step field {k} missing from its schema"
+            );
+        }
+        let ep_schema: serde_json::Value = serde_json::from_str(EPISODE_SCHEMA).unwrap();
+        let props = &ep_schema["properties"];
+        for msg in [
+            EpisodeMessage::Start(Box::new(ep.start.clone())),
+            EpisodeMessage::End(ep.outcome.clone()),
+        ] {
+            for k in keys(&serde_json::to_value(&msg).unwrap()) {
+                assert!(
+                    props.get(&k).is_some(),
+                    "/episode field {k} missing from its schema"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn log_times_grow_from_zero_across_episodes() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.mcap");
+        let mut w = McapWriter::create(&path).unwrap();
+        w.write(&fixture::episode("s/0", 0, 3)).unwrap();
+        w.write(&fixture::episode("s/0", 1, 2)).unwrap();
+        w.finish().unwrap();
+        let mut raw = crate::mcap_reader::RawMessages::open(&path).unwrap();
+        let mut steps = Vec::new();
+        let mut last = 0;
+        while let Some(m) = raw.next_message().unwrap() {
+            assert!(m.header.log_time >= last, "times go back at {}", m.topic);
+            last = m.header.log_time;
+            if m.topic == topics::STEP {
+                steps.push(m.header.log_time);
+            }
+        }
+        let s = STEP_NS;
+        let second = 3 * s + EPISODE_GAP_NS;
+        assert_eq!(
+            steps,
+            vec![0, s, 2 * s, 3 * s, second, second + s, second + 2 * s]
+        );
+    }
+
+    #[test]
+    fn the_same_episodes_give_the_same_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut files = Vec::new();
+        for i in 0..2 {
+            let path = dir.path().join(format!("{i}.mcap"));
+            let mut w = McapWriter::create(&path).unwrap();
+            w.write(&fixture::episode("s/0", 0, 40)).unwrap();
+            w.finish().unwrap();
+            files.push(std::fs::read(&path).unwrap());
+        }
+        assert_eq!(files[0], files[1]);
+    }
+
+    #[test]
+    fn an_unwritable_path_names_the_file() {
+        let e = McapWriter::create(Path::new("/nonexistent-dir/x.mcap"))
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("/nonexistent-dir/x.mcap"), "{e}");
+    }
 }

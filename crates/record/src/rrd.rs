@@ -848,3 +848,68 @@ pub fn copy_episodes(from: &Path, to: &mut RrdWriter, n: usize) -> Result<Vec<St
     }
     Ok(ids)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixture;
+
+    fn write(path: &Path, eps: &[EpisodeRecord]) {
+        let mut w = RrdWriter::create(path, "zson_test").unwrap();
+        for (i, e) in eps.iter().enumerate() {
+            w.write(e, i as u64).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn the_same_episodes_give_the_same_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 70)).collect();
+        let (a, b) = (dir.path().join("a.rrd"), dir.path().join("b.rrd"));
+        write(&a, &eps);
+        write(&b, &eps);
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    }
+
+    #[test]
+    fn copying_episodes_gives_the_same_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 20)).collect();
+        let full = dir.path().join("full.rrd");
+        write(&full, &eps);
+        let copy = dir.path().join("copy.rrd");
+        let mut w = RrdWriter::create(&copy, "zson_test").unwrap();
+        let ids = copy_episodes(&full, &mut w, 2).unwrap();
+        assert_eq!(ids, vec!["s/0/0".to_string(), "s/0/1".to_string()]);
+        w.write(&eps[2], 2).unwrap();
+        w.finish().unwrap();
+        assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&copy).unwrap());
+    }
+
+    #[test]
+    fn chunks_hold_at_most_the_row_limit() {
+        let ep = fixture::episode("s/0", 0, 150);
+        let msgs = episode_messages("zson_test", &ep, 0).unwrap();
+        let mut rgb_chunks = 0;
+        for m in &msgs {
+            if let LogMsg::ArrowMsg(_, a) = m {
+                assert!(a.batch.num_rows() <= ROWS_PER_CHUNK);
+                let c = Chunk::from_arrow_msg(a).unwrap();
+                if c.entity_path() == &EntityPath::from(paths::RGB) {
+                    rgb_chunks += 1;
+                }
+            }
+        }
+        assert_eq!(rgb_chunks, 151usize.div_ceil(ROWS_PER_CHUNK));
+    }
+
+    #[test]
+    fn blueprint_part_ids_are_stable_and_distinct() {
+        assert_eq!(part_id("ego RGB"), part_id("ego RGB"));
+        assert_ne!(part_id("ego RGB"), part_id("top-down map"));
+        let t = uuid_text(part_id("x"));
+        assert_eq!(t.len(), 36);
+        assert_eq!(&t[14..15], "4");
+    }
+}

@@ -285,3 +285,36 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
         })
         .collect())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixture;
+
+    #[test]
+    fn rows_come_back_as_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("episodes.parquet");
+        let mut a = fixture::episode("s/0", 0, 3);
+        a.outcome.distance_to_goal = f32::INFINITY;
+        let b = fixture::episode("s/1", 5, 2);
+        let rows = vec![EpisodeRow::of(&a, 0), EpisodeRow::of(&b, 9)];
+        write_table(&path, &rows).unwrap();
+        assert!(!path.with_extension("parquet.tmp").exists());
+        let back = read_table(&path).unwrap();
+        assert_eq!(back, rows);
+        let df = to_frame(&rows).unwrap();
+        let names: Vec<String> = df
+            .get_column_names()
+            .iter()
+            .map(|n| n.to_string())
+            .collect();
+        assert_eq!(names, COLUMNS);
+    }
+
+    #[test]
+    fn a_missing_table_names_the_file() {
+        let e = read_table(Path::new("/nonexistent/episodes.parquet")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/episodes.parquet"));
+    }
+}

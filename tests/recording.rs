@@ -1,0 +1,451 @@
+//! End to end: zson-eval run as a user runs it, its three files checked with the formats' own
+//! readers (rerun's CLI and Python SDK, Python's `mcap` with its protobuf decoder, `rerun mcap
+//! convert`), against each other, across thread counts, shards, a SIGKILL and `--resume`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use zson_record::mcap_reader::{ReadOptions, read_episodes};
+use zson_record::schema::ImageData;
+use zson_record::table::read_table;
+use zson_record::tools::PythonEnv;
+
+const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
+const SCRIPTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts");
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// The files of one run.
+struct Run {
+    rrd: PathBuf,
+    mcap: PathBuf,
+    out: PathBuf,
+}
+
+impl Run {
+    fn new(dir: &Path, name: &str) -> Self {
+        Self {
+            rrd: dir.join(format!("{name}.rrd")),
+            mcap: dir.join(format!("{name}.mcap")),
+            out: dir.join(name),
+        }
+    }
+
+    fn args(&self, extra: &[&str]) -> Vec<String> {
+        let mut a: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+        for (flag, p) in [
+            ("--record", &self.rrd),
+            ("--mcap", &self.mcap),
+            ("--out", &self.out),
+        ] {
+            a.push(flag.into());
+            a.push(p.display().to_string());
+        }
+        a
+    }
+
+    fn eval(&self, extra: &[&str]) -> Output {
+        let o = Command::new(EVAL)
+            .args(self.args(extra))
+            .output()
+            .expect("zson-eval runs");
+        assert!(o.status.success(), "zson-eval {extra:?}: {}", text(&o));
+        o
+    }
+
+    fn table(&self) -> PathBuf {
+        self.out.join("episodes.parquet")
+    }
+
+    fn bytes(&self) -> [Vec<u8>; 3] {
+        [
+            std::fs::read(&self.rrd).unwrap(),
+            std::fs::read(&self.mcap).unwrap(),
+            std::fs::read(self.table()).unwrap(),
+        ]
+    }
+}
+
+fn python(script: &str, args: &[&str]) -> Value {
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().expect("the project's Python");
+    cmd.arg(Path::new(SCRIPTS).join(script)).args(args);
+    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+    assert!(ok, "{script} {args:?} failed:\n{err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("{script}: {e}: {out}"))
+}
+
+fn rerun(args: &[&str]) -> (bool, String) {
+    let env = PythonEnv::locate();
+    let mut cmd = env.rerun().expect("rerun CLI");
+    cmd.args(args);
+    let (ok, out, err) = PythonEnv::run(cmd, "rerun").expect("rerun runs");
+    (ok, format!("{out}\n{err}"))
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    // The image bytes are compared by hash with Python's hashlib: compute the same here.
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().expect("python");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("b");
+    std::fs::write(&p, bytes).unwrap();
+    cmd.arg("-c")
+        .arg("import hashlib,sys; print(hashlib.sha256(open(sys.argv[1],'rb').read()).hexdigest())")
+        .arg(&p);
+    let (ok, out, _) = PythonEnv::run(cmd, "python").unwrap();
+    assert!(ok);
+    out.trim().to_string()
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-5 * (1.0 + a.abs())
+}
+
+/// Every reader agrees with the others on what the run did.
+fn check_files(run: &Run, episodes: usize, depth: bool) {
+    // The table.
+    let rows = read_table(&run.table()).unwrap();
+    assert_eq!(rows.len(), episodes);
+    // rerun's own checker.
+    let (ok, out) = rerun(&["rrd", "verify", run.rrd.to_str().unwrap()]);
+    assert!(ok, "rerun rrd verify: {out}");
+    // The Rust MCAP reader, with images.
+    let eps = read_episodes(&run.mcap, ReadOptions { images: true }).unwrap();
+    assert_eq!(eps.len(), episodes);
+    for (e, r) in eps.iter().zip(&rows) {
+        assert_eq!(
+            (&e.start.scene_id, &e.start.episode_id),
+            (&r.scene_id, &r.episode_id)
+        );
+        assert_eq!(e.outcome, r.outcome);
+        assert_eq!(e.steps.len() as u32, r.outcome.num_steps + 1);
+        assert!(
+            e.steps
+                .iter()
+                .all(|s| matches!(s.rgb, Some(ImageData::Jpeg { .. })))
+        );
+        assert_eq!(e.steps.iter().all(|s| s.depth.is_some()), depth);
+    }
+    // Python's mcap reader with the protobuf decoder.
+    let py = python("read_mcap.py", &[run.mcap.to_str().unwrap()]);
+    assert_eq!(py["torn"], false);
+    let steps: usize = eps.iter().map(|e| e.steps.len()).sum();
+    let topics = &py["topics"];
+    assert_eq!(topics["/episode"]["count"], 2 * episodes);
+    assert_eq!(topics["/step"]["count"], steps);
+    assert_eq!(topics["/camera/rgb"]["schema"], "foxglove.CompressedImage");
+    assert_eq!(topics["/camera/rgb"]["count"], steps);
+    assert_eq!(topics["/tf"]["schema"], "foxglove.FrameTransform");
+    assert_eq!(topics["/scene"]["schema"], "foxglove.SceneUpdate");
+    assert_eq!(topics["/camera/calibration"]["count"], episodes);
+    if depth {
+        assert_eq!(topics["/camera/depth"]["schema"], "foxglove.RawImage");
+        assert_eq!(topics["/camera/depth"]["count"], steps);
+    }
+    let py_steps = py["step"].as_array().unwrap();
+    let all_steps: Vec<_> = eps.iter().flat_map(|e| &e.steps).collect();
+    for (p, s) in py_steps.iter().zip(&all_steps) {
+        assert_eq!(p["step"], s.step);
+        assert!(close(p["reward"].as_f64().unwrap(), f64::from(s.reward)));
+        assert!(close(
+            p["position"][0].as_f64().unwrap(),
+            f64::from(s.position[0])
+        ));
+    }
+    let rgb: Vec<&Value> = py["images"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|i| i["topic"] == "/camera/rgb")
+        .collect();
+    let first_jpeg = match &all_steps[0].rgb {
+        Some(ImageData::Jpeg { bytes, .. }) => bytes.clone(),
+        _ => unreachable!(),
+    };
+    assert_eq!(rgb[0]["format"], "jpeg");
+    assert_eq!(rgb[0]["sha256"], sha256_hex(&first_jpeg).as_str());
+    // rerun's Python SDK, for a chosen episode (the last): images, poses and scalars.
+    let chosen = eps.last().unwrap();
+    let id = format!("{}/{}", chosen.start.scene_id, chosen.start.episode_id);
+    let py = python("read_rrd.py", &[run.rrd.to_str().unwrap(), &id]);
+    let recs = py["recordings"].as_array().unwrap();
+    assert_eq!(recs.len(), episodes);
+    let name = recs.iter().find(|r| r["id"] == id.as_str()).unwrap()["name"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert!(
+        name.contains(&chosen.start.scene_id) && name.contains(&chosen.outcome.outcome),
+        "recording name {name}"
+    );
+    let n = chosen.steps.len();
+    assert_eq!(py["steps"].as_array().unwrap().len(), n);
+    for (k, s) in chosen.steps.iter().enumerate() {
+        let t = &py["translations"][k];
+        assert!(
+            close(t[0].as_f64().unwrap(), f64::from(s.position[0])),
+            "x at {k}"
+        );
+        assert!(
+            close(t[2].as_f64().unwrap(), f64::from(s.position[2])),
+            "z at {k}"
+        );
+        let q = &py["rotations"][k];
+        assert!(
+            close(q[1].as_f64().unwrap(), f64::from(s.rotation[1])),
+            "q at {k}"
+        );
+        assert!(close(
+            py["reward"][k].as_f64().unwrap(),
+            f64::from(s.reward)
+        ));
+        if s.distance_to_goal.is_finite() {
+            assert!(close(
+                py["distance_to_goal"][k].as_f64().unwrap(),
+                f64::from(s.distance_to_goal)
+            ));
+        }
+        if let Some(ImageData::Jpeg { bytes, .. }) = &s.rgb {
+            assert_eq!(py["rgb_sizes"][k], bytes.len(), "image size at {k}");
+        }
+    }
+    // `rerun mcap convert` turns the MCAP into images and transforms.
+    let dir = tempfile::tempdir().unwrap();
+    let conv = dir.path().join("conv.rrd");
+    let (ok, out) = rerun(&[
+        "mcap",
+        "convert",
+        run.mcap.to_str().unwrap(),
+        "-o",
+        conv.to_str().unwrap(),
+    ]);
+    assert!(ok, "rerun mcap convert: {out}");
+    let (ok, stats) = rerun(&["rrd", "stats", conv.to_str().unwrap()]);
+    assert!(ok, "{stats}");
+    for needle in ["/camera/rgb", "EncodedImage:blob", "/tf", "Transform3D"] {
+        assert!(
+            stats.contains(needle),
+            "converted MCAP lacks {needle}:\n{stats}"
+        );
+    }
+}
+
+#[test]
+fn configuration_a_imagenav_with_depth_records_three_files_that_agree() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Run::new(dir.path(), "a");
+    let o = run.eval(&[
+        "--task",
+        "imagenav",
+        "--config",
+        "A",
+        "--agent",
+        "random",
+        "--episodes",
+        "3",
+        "--max-steps",
+        "40",
+        "--depth",
+    ]);
+    let t = text(&o);
+    for needle in ["a.rrd", "a.mcap", "episodes.parquet", "rerun"] {
+        assert!(
+            t.contains(needle),
+            "the run does not say where {needle} is:\n{t}"
+        );
+    }
+    check_files(&run, 3, true);
+}
+
+#[test]
+fn configuration_b_objectnav_oracle_records_three_files_that_agree() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Run::new(dir.path(), "b");
+    run.eval(&["--episodes", "2", "--agent", "oracle"]);
+    check_files(&run, 2, false);
+    let rows = read_table(&run.table()).unwrap();
+    assert!(
+        rows.iter()
+            .all(|r| r.outcome.success == 1.0 && r.config == "B")
+    );
+}
+
+const SMALL: [&str; 8] = [
+    "--config",
+    "A",
+    "--agent",
+    "random",
+    "--episodes",
+    "12",
+    "--max-steps",
+    "50",
+];
+
+#[test]
+fn thread_count_changes_no_byte_of_any_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let one = Run::new(dir.path(), "one");
+    let two = Run::new(dir.path(), "two");
+    let three = Run::new(dir.path(), "three");
+    one.eval(&[&SMALL[..], &["--threads", "1"]].concat());
+    two.eval(&[&SMALL[..], &["--threads", "2"]].concat());
+    three.eval(&[&SMALL[..], &["--threads", "3"]].concat());
+    let (a, b, c) = (one.bytes(), two.bytes(), three.bytes());
+    for (i, name) in ["rrd", "mcap", "parquet"].iter().enumerate() {
+        assert!(
+            a[i] == b[i] && b[i] == c[i],
+            "{name} differs with the thread count"
+        );
+    }
+}
+
+#[test]
+fn shards_partition_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = Run::new(dir.path(), "full");
+    full.eval(&SMALL);
+    let mut got = BTreeMap::new();
+    for k in 0..3 {
+        let part = Run::new(dir.path(), &format!("part{k}"));
+        part.eval(&[&SMALL[..], &["--shard", &format!("{k}/3")]].concat());
+        for r in read_table(&part.table()).unwrap() {
+            assert!(
+                got.insert(r.run_index, r).is_none(),
+                "an episode in two shards"
+            );
+        }
+    }
+    let want: BTreeMap<_, _> = read_table(&full.table())
+        .unwrap()
+        .into_iter()
+        .map(|r| (r.run_index, r))
+        .collect();
+    assert_eq!(got, want);
+}
+
+#[test]
+fn a_killed_run_keeps_its_episodes_and_resume_finishes_it_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "--config",
+        "B",
+        "--agent",
+        "random",
+        "--episodes",
+        "40",
+        "--max-steps",
+        "200",
+        "--threads",
+        "2",
+    ];
+    let full = Run::new(dir.path(), "full");
+    full.eval(&args);
+    let part = Run::new(dir.path(), "part");
+    let mut child = Command::new(EVAL)
+        .args(part.args(&args))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once a few episodes are in the table, while it is writing more.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let done = read_table(&part.table()).map(|r| r.len()).unwrap_or(0);
+        if done >= 3 || Instant::now() > deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let rows = read_table(&part.table()).unwrap();
+    let n = rows.len();
+    assert!((3..40).contains(&n), "killed after {n} episodes");
+    // Every completed episode is readable in all three files.
+    let mcap = read_episodes(&part.mcap, ReadOptions { images: true }).unwrap();
+    assert!(mcap.len() >= n);
+    for (e, r) in mcap.iter().zip(&rows) {
+        assert_eq!(e.outcome, r.outcome);
+    }
+    let py = python("read_mcap.py", &[part.mcap.to_str().unwrap()]);
+    let ends = py["episode"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "end")
+        .count();
+    assert!(ends >= n, "python read {ends} complete episodes of {n}");
+    let last = &rows[n - 1];
+    let id = format!("{}/{}", last.scene_id, last.episode_id);
+    let py = python("read_rrd.py", &[part.rrd.to_str().unwrap(), &id]);
+    assert_eq!(
+        py["steps"].as_array().unwrap().len() as u32,
+        last.outcome.num_steps + 1,
+        "the last completed episode is whole in the killed .rrd"
+    );
+    // Resume: the final files are those of the run that was never interrupted.
+    part.eval(&[&args[..], &["--resume"]].concat());
+    let (a, b) = (full.bytes(), part.bytes());
+    for (i, name) in ["rrd", "mcap", "parquet"].iter().enumerate() {
+        assert!(
+            a[i] == b[i],
+            "{name} after --resume differs from the uninterrupted run"
+        );
+    }
+    assert!(!part.rrd.with_extension("rrd.resume").exists());
+}
+
+#[test]
+fn resume_refuses_another_runs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Run::new(dir.path(), "r");
+    run.eval(&SMALL);
+    let o = Command::new(EVAL)
+        .args(run.args(&[&SMALL[..], &["--seed", "5", "--resume"]].concat()))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let t = text(&o);
+    assert!(
+        t.contains("episodes.parquet") && t.contains("different run"),
+        "{t}"
+    );
+    assert!(!t.contains("panicked"));
+}
+
+#[test]
+fn bad_recording_flags_fail_before_any_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    for (args, needle) in [
+        (vec!["--mcap", "x.rrd"], "--mcap x.rrd"),
+        (vec!["--mcap", "/proc/zson/x.mcap"], "/proc/zson/x.mcap"),
+        (vec!["--shard", "3/3"], "--shard 3/3"),
+        (vec!["--shard", "a/b"], "--shard a/b"),
+        (vec!["--threads", "0"], "--threads 0"),
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", out, "--episodes", "1"]);
+        let o = Command::new(EVAL).args(&a).output().unwrap();
+        assert!(!o.status.success(), "{args:?} should fail");
+        let t = text(&o);
+        assert!(
+            t.contains(needle) && !t.contains("panicked"),
+            "{args:?}: {t}"
+        );
+        assert!(
+            !dir.path().join("episodes.parquet").exists(),
+            "{args:?} left a table"
+        );
+    }
+}
