@@ -26,7 +26,7 @@ use zson_sim::geom::{Vec2, heading_quaternion};
 use zson_sim::geometry::{SceneGeometry, Surface};
 use zson_sim::map::{MapStyle, TopDownMap};
 use zson_sim::nav::NavGrid;
-use zson_sim::render::{Frame, Outputs, goal_views};
+use zson_sim::render::{Frame, Outputs, Renderer};
 use zson_sim::rng::seed_for;
 use zson_sim::task::{Env, Episode, Goal, Observation, StepInfo};
 
@@ -102,13 +102,12 @@ pub struct EpisodeResult {
     pub outcome: EpisodeOutcome,
 }
 
-/// An episode of the plan with its house.
+/// An episode of the plan. Houses are not kept: workers rebuild each from its scene id when
+/// they reach it, so memory does not grow with the number of houses in a run.
 #[derive(Debug, Clone)]
 pub struct Planned {
     /// Position in the whole (unsharded) run.
     pub run_index: usize,
-    /// The house.
-    pub geo: Arc<SceneGeometry>,
     /// The episode.
     pub episode: Episode,
 }
@@ -116,7 +115,7 @@ pub struct Planned {
 /// The episodes of a run in order (after sharding).
 pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
     let generator = SceneGenerator::new();
-    let mut all: Vec<(Arc<SceneGeometry>, Episode)> = Vec::new();
+    let mut all: Vec<Episode> = Vec::new();
     if let Some(path) = &opts.dataset {
         let d = Dataset::load(path, &generator)
             .with_context(|| format!("--dataset {}", path.display()))?;
@@ -129,21 +128,8 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
                 d.config
             );
         }
-        let mut geo: Option<Arc<SceneGeometry>> = None;
-        for e in d.episodes.into_iter().take(opts.episodes) {
-            let g = match &geo {
-                Some(g) if g.scene.id == e.scene_id => g.clone(),
-                _ => {
-                    let scene = generator
-                        .from_scene_id(&e.scene_id)
-                        .with_context(|| format!("unknown scene {}", e.scene_id))??;
-                    let g = Arc::new(SceneGeometry::new(scene)?);
-                    geo = Some(g.clone());
-                    g
-                }
-            };
-            all.push((g, e));
-        }
+        // Loading checked every episode against its house.
+        all.extend(d.episodes.into_iter().take(opts.episodes));
     } else {
         let houses = opts.split.len();
         let per_house = opts.episodes.div_ceil(houses).max(1);
@@ -172,7 +158,7 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
             };
             eps.truncate(left);
             left -= eps.len();
-            all.extend(eps.into_iter().map(|e| (geo.clone(), e)));
+            all.extend(eps);
         }
     }
     let n = all.len();
@@ -185,11 +171,7 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
         .enumerate()
         .skip(lo)
         .take(hi - lo)
-        .map(|(run_index, (geo, episode))| Planned {
-            run_index,
-            geo,
-            episode,
-        })
+        .map(|(run_index, episode)| Planned { run_index, episode })
         .collect())
 }
 
@@ -225,23 +207,12 @@ fn encode_rgb(frame: &Frame, opts: &EvalOptions) -> Result<ImageData> {
             pixels: frame.rgb.clone(),
         });
     }
-    let mut bytes = Vec::new();
-    let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(
-        &mut bytes,
-        opts.jpeg_quality.clamp(1, 100),
-    );
-    image::ImageEncoder::write_image(
-        enc,
+    Ok(ImageData::jpeg_from_rgb(
+        width,
+        height,
         &frame.rgb,
-        width,
-        height,
-        image::ExtendedColorType::Rgb8,
-    )?;
-    Ok(ImageData::Jpeg {
-        width,
-        height,
-        bytes,
-    })
+        opts.jpeg_quality,
+    )?)
 }
 
 /// The record of the state after `taken` (the decision and its reward; `None` after reset).
@@ -298,7 +269,7 @@ fn step_record(
 
 /// What a worker keeps between episodes of the same house.
 struct HouseCache {
-    scene_id: String,
+    geo: Arc<SceneGeometry>,
     env: Env,
     boxes: Vec<SceneBox>,
     map: Option<ImageData>,
@@ -311,14 +282,18 @@ struct Worker<'a> {
     house: Option<HouseCache>,
 }
 
-/// The worker's environment for `geo`'s house, built when the house changes.
+/// The worker's environment for house `scene_id`, built when the house changes.
 fn ensure_house<'h>(
     cache: &'h mut Option<HouseCache>,
     opts: &EvalOptions,
-    geo: &Arc<SceneGeometry>,
+    scene_id: &str,
 ) -> Result<&'h mut HouseCache> {
     {
-        if cache.as_ref().map(|h| h.scene_id.as_str()) != Some(geo.scene.id.as_str()) {
+        if cache.as_ref().map(|h| h.geo.scene.id.as_str()) != Some(scene_id) {
+            let scene = SceneGenerator::new()
+                .from_scene_id(scene_id)
+                .with_context(|| format!("unknown scene {scene_id}"))??;
+            let geo = &Arc::new(SceneGeometry::new(scene)?);
             let images = opts.records_images();
             let outputs = Outputs {
                 rgb: images,
@@ -345,7 +320,7 @@ fn ensure_house<'h>(
                 (Vec::new(), None)
             };
             *cache = Some(HouseCache {
-                scene_id: geo.scene.id.clone(),
+                geo: geo.clone(),
                 env,
                 boxes,
                 map,
@@ -364,16 +339,19 @@ impl Worker<'_> {
         self.agent.reset(ep, seed_for(opts.seed, &key));
         let agent_name = self.agent.name().to_string();
         let images = opts.records_images();
-        let house = ensure_house(&mut self.house, opts, &p.geo)?;
+        let house = ensure_house(&mut self.house, opts, &ep.scene_id)?;
+        let geo = house.geo.clone();
         let env = &mut house.env;
         let mut obs = env.reset(ep)?;
         let cam = opts.config.camera;
         let (goal_position, goal_rotation, goal_image) = match &ep.goal {
             Goal::Image { position, heading } => {
                 let img = if images {
-                    let views =
-                        goal_views(&p.geo, &cam, Vec2::from(*position), *heading, Outputs::RGB);
-                    Some(encode_rgb(&views[0], opts)?)
+                    // The goal image the agent is given: the view from the goal pose.
+                    let mut view = Frame::default();
+                    let pos = Vec2::from(*position);
+                    Renderer::new().render(&geo, &cam, pos, *heading, Outputs::RGB, &mut view);
+                    Some(encode_rgb(&view, opts)?)
                 } else {
                     None
                 };
@@ -421,7 +399,7 @@ impl Worker<'_> {
             goal_embedding: None,
             boxes: house.boxes.clone(),
             map: house.map.clone(),
-            map_origin: [p.geo.bounds.min.x, p.geo.bounds.min.y],
+            map_origin: [geo.bounds.min.x, geo.bounds.min.y],
             map_pixels_per_metre: MapStyle::default().pixels_per_metre,
         };
         let info = env.info().cloned().context("reset gave no info")?;
@@ -587,10 +565,19 @@ pub fn make_agent(name: &str) -> Result<Box<dyn Policy>> {
 /// Runs the evaluation, calling `progress(done, total, results so far)` after each episode.
 pub fn run(
     opts: &EvalOptions,
-    mut progress: impl FnMut(usize, usize, &[EpisodeResult]),
+    progress: impl FnMut(usize, usize, &[EpisodeResult]),
 ) -> Result<Vec<EpisodeResult>> {
     make_agent(&opts.agent)?;
     let plan = plan(opts)?;
+    run_planned(opts, &plan, progress)
+}
+
+/// Runs the episodes of `plan` (from [`plan`]) and writes the files.
+pub fn run_planned(
+    opts: &EvalOptions,
+    plan: &[Planned],
+    mut progress: impl FnMut(usize, usize, &[EpisodeResult]),
+) -> Result<Vec<EpisodeResult>> {
     if plan.is_empty() {
         bail!(
             "no episodes: the {} split gave no goals of the chosen categories{}",
@@ -603,7 +590,7 @@ pub fn run(
         );
     }
     let total = plan.len();
-    let mut sinks = Sinks::create_or_resume(opts, &plan)?;
+    let mut sinks = Sinks::create_or_resume(opts, plan)?;
     let mut results: Vec<EpisodeResult> = sinks.done.clone();
     let first = results.len();
     if first > 0 {
@@ -619,7 +606,7 @@ pub fn run(
     let outcome: Result<()> = std::thread::scope(|scope| {
         for _ in 0..threads {
             let tx = tx.clone();
-            let (next, written, room, abort, plan) = (&next, &written, &room, &abort, &plan);
+            let (next, written, room, abort) = (&next, &written, &room, &abort);
             scope.spawn(move || {
                 let mut worker = match make_agent(&opts.agent) {
                     Ok(agent) => Worker {

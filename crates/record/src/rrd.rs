@@ -7,14 +7,13 @@
 //! appends them to the file's one rerun stream, flushing after every episode: the same run gives
 //! the same file, and an interrupted run keeps every episode completed before it.
 
-use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use re_log_encoding::{
     Compression, CrateVersion, Encodable, Encoder, EncodingOptions, MessageHeader, MessageKind,
-    RrdManifestBuilder, StreamFooter, ToTransport,
+    RrdManifestBuilder, StreamFooter, StreamFooterEntry, ToTransport,
 };
 use rerun::external::re_log_types::external::re_tuid::Tuid;
 use rerun::external::re_log_types::{
@@ -83,11 +82,16 @@ pub struct RrdWriter {
     path: PathBuf,
     encoder: Encoder<BufWriter<File>>,
     application_id: &'static str,
-    /// Rerun's footer manifests, one per store, kept in store-id order: rerun's own encoder keeps
-    /// them in a hash map and writes them in a per-process random order, so the same run would
-    /// give different bytes.
-    manifests: BTreeMap<String, (StoreId, RrdManifestBuilder)>,
-    /// Bytes written so far.
+    /// The footer's manifest of the store being written (each store's messages are contiguous).
+    manifest: Option<(StoreId, RrdManifestBuilder)>,
+    /// The footer so far: each store's manifest, encoded as soon as the store is complete, in
+    /// file order (rerun's own encoder keeps them in a hash map, written in a per-process random
+    /// order, and in memory until the end). An anonymous temporary file, so memory stays flat.
+    footer: BufWriter<File>,
+    /// Length and running checksum of `footer`.
+    footer_len: u64,
+    footer_hash: xxhash_rust::xxh32::Xxh32,
+    /// Bytes written to the `.rrd` so far.
     written: u64,
 }
 
@@ -206,11 +210,22 @@ impl RrdWriter {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let footer = tempfile::tempfile_in(dir).map_err(|source| RrdError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let mut w = Self {
             path: path.to_path_buf(),
             encoder,
             application_id,
-            manifests: BTreeMap::new(),
+            manifest: None,
+            footer: BufWriter::new(footer),
+            footer_len: 0,
+            footer_hash: xxhash_rust::xxh32::Xxh32::new(StreamFooter::CRC_SEED),
             written: 0,
         };
         let blueprint = blueprint_messages(application_id).map_err(|m| w.rerun(m))?;
@@ -237,14 +252,15 @@ impl RrdWriter {
                 .map_err(|e| self.rerun(e))?;
             self.written = span.start + span.len;
             if let LogMsg::ArrowMsg(store, msg) = m {
+                if self.manifest.as_ref().is_some_and(|(s, _)| s != store) {
+                    self.seal_manifest()?;
+                }
                 let batch =
                     re_sorbet::ChunkBatch::try_from(&msg.batch).map_err(|e| self.rerun(e))?;
-                let entry = self
-                    .manifests
-                    .entry(store.to_string())
-                    .or_insert_with(|| (store.clone(), RrdManifestBuilder::default()));
-                entry
-                    .1
+                let (_, builder) = self
+                    .manifest
+                    .get_or_insert_with(|| (store.clone(), RrdManifestBuilder::default()));
+                builder
                     .append(&batch, span, size)
                     .map_err(|e| RrdError::Rerun {
                         path: self.path.clone(),
@@ -252,10 +268,44 @@ impl RrdWriter {
                     })?;
             }
         }
+        // Callers append whole stores (the blueprint, an episode): its manifest is complete.
+        self.seal_manifest()?;
         self.encoder.flush_blocking().map_err(|e| RrdError::Io {
             path: self.path.clone(),
             source: std::io::Error::other(e.to_string()),
         })
+    }
+
+    /// Encodes the current store's manifest into the footer.
+    fn seal_manifest(&mut self) -> Result<(), RrdError> {
+        use re_protos::external::prost::Message as _;
+        let Some((store, builder)) = self.manifest.take() else {
+            return Ok(());
+        };
+        let mut m = builder.build(store).map_err(|e| self.rerun(e))?;
+        m.data = canonical_columns(&m.data).map_err(|e| self.rerun(e))?;
+        // Rerun builds the schema from a hash map too; its hash sorts the fields already.
+        let mut fields = m.sorbet_schema.fields().to_vec();
+        fields.sort();
+        m.sorbet_schema = rerun::external::arrow::datatypes::Schema::new_with_metadata(
+            fields,
+            m.sorbet_schema.metadata().clone(),
+        );
+        let proto = m.to_transport(()).map_err(|e| self.rerun(e))?;
+        // A footer with one manifest encodes as that manifest's entry of the repeated field:
+        // the entries of all stores, one after the other, are the footer with all of them.
+        let bytes = re_protos::log_msg::v1alpha1::RrdFooter {
+            manifests: vec![proto],
+        }
+        .encode_to_vec();
+        self.footer_hash.update(&bytes);
+        self.footer_len += bytes.len() as u64;
+        self.footer
+            .write_all(&bytes)
+            .map_err(|source| RrdError::Io {
+                path: self.path.clone(),
+                source,
+            })
     }
 
     /// Appends one episode as its own recording; `ordinal` is its position in the run (ids derive
@@ -268,49 +318,52 @@ impl RrdWriter {
 
     /// Closes the stream with rerun's end marker and footer (the manifests that let readers
     /// find each recording's chunks without a scan) and flushes the file.
-    pub fn finish(self) -> Result<(), RrdError> {
-        use re_protos::external::prost::Message as _;
+    pub fn finish(mut self) -> Result<(), RrdError> {
+        self.seal_manifest()?;
+        let path = self.path.clone();
+        let io = |source| RrdError::Io {
+            path: path.clone(),
+            source,
+        };
         let err = |m: &dyn std::fmt::Display| RrdError::Rerun {
-            path: self.path.clone(),
+            path: path.clone(),
             message: m.to_string(),
         };
-        let mut manifests = Vec::with_capacity(self.manifests.len());
-        for (store, builder) in self.manifests.into_values() {
-            let mut m = builder.build(store).map_err(|e| err(&e))?;
-            m.data = canonical_columns(&m.data).map_err(|e| err(&e))?;
-            // Rerun builds the schema from a hash map too; its hash sorts the fields already.
-            let mut fields = m.sorbet_schema.fields().to_vec();
-            fields.sort();
-            m.sorbet_schema = rerun::external::arrow::datatypes::Schema::new_with_metadata(
-                fields,
-                m.sorbet_schema.metadata().clone(),
-            );
-            manifests.push(m.to_transport(()).map_err(|e| err(&e))?);
-        }
-        let footer = re_protos::log_msg::v1alpha1::RrdFooter { manifests };
         // The same three parts rerun's encoder writes: an End message holding the footer, then
-        // the stream footer that points at it.
+        // the stream footer that points at it and checks it.
         let mut out = Vec::new();
         MessageHeader {
             kind: MessageKind::End,
-            len: footer.encoded_len() as u64,
+            len: self.footer_len,
         }
         .to_rrd_bytes(&mut out)
         .map_err(|e| err(&e))?;
         let footer_offset = self.written + out.len() as u64;
-        let mut footer_bytes = Vec::new();
-        footer
-            .to_rrd_bytes(&mut footer_bytes)
-            .map_err(|e| err(&e))?;
-        out.extend_from_slice(&footer_bytes);
-        StreamFooter::from_rrd_footer_bytes(footer_offset, &footer_bytes)
-            .to_rrd_bytes(&mut out)
-            .map_err(|e| err(&e))?;
-        let path = self.path.clone();
         let mut file = self.encoder.into_inner().map_err(|e| err(&e))?;
-        file.write_all(&out)
+        file.write_all(&out).map_err(io)?;
+        let mut footer = self.footer.into_inner().map_err(|e| io(e.into_error()))?;
+        footer.seek(SeekFrom::Start(0)).map_err(io)?;
+        let copied = std::io::copy(&mut footer, &mut file).map_err(io)?;
+        if copied != self.footer_len {
+            return Err(err(&"the footer's temporary file came back short"));
+        }
+        let mut tail = Vec::new();
+        StreamFooter {
+            fourcc: re_log_encoding::RRD_FOURCC,
+            identifier: StreamFooter::RRD_IDENTIFIER,
+            entries: vec![StreamFooterEntry {
+                rrd_footer_byte_span_from_start_excluding_header: re_span::Span {
+                    start: footer_offset,
+                    len: self.footer_len,
+                },
+                crc_excluding_header: self.footer_hash.digest(),
+            }],
+        }
+        .to_rrd_bytes(&mut tail)
+        .map_err(|e| err(&e))?;
+        file.write_all(&tail)
             .and_then(|()| file.flush())
-            .map_err(|source| RrdError::Io { path, source })
+            .map_err(io)
     }
 }
 

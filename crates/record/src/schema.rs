@@ -3,6 +3,22 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Why a frame could not be encoded as JPEG.
+#[derive(Debug, thiserror::Error)]
+pub enum JpegError {
+    /// JPEG sides are 16-bit.
+    #[error("{width}×{height}: a JPEG is at most 65535 pixels a side")]
+    TooLarge {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+    },
+    /// The encoder refused.
+    #[error("JPEG encoding: {0}")]
+    Encode(#[from] jpeg_encoder::EncodingError),
+}
+
 /// An image carried by a record.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ImageData {
@@ -45,6 +61,30 @@ pub enum ImageData {
 }
 
 impl ImageData {
+    /// Encodes RGB pixels (3 bytes a pixel, row-major) as a JPEG of `quality` (1–100).
+    pub fn jpeg_from_rgb(
+        width: u32,
+        height: u32,
+        pixels: &[u8],
+        quality: u8,
+    ) -> Result<ImageData, JpegError> {
+        let too_large = || JpegError::TooLarge { width, height };
+        let w = u16::try_from(width).map_err(|_| too_large())?;
+        let h = u16::try_from(height).map_err(|_| too_large())?;
+        let mut bytes = Vec::with_capacity(pixels.len() / 8);
+        jpeg_encoder::Encoder::new(&mut bytes, quality.clamp(1, 100)).encode(
+            pixels,
+            w,
+            h,
+            jpeg_encoder::ColorType::Rgb,
+        )?;
+        Ok(ImageData::Jpeg {
+            width,
+            height,
+            bytes,
+        })
+    }
+
     /// Width and height in pixels.
     pub fn size(&self) -> [u32; 2] {
         match self {

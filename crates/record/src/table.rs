@@ -171,9 +171,14 @@ pub fn write_table(path: &Path, rows: &[EpisodeRow]) -> Result<(), TableError> {
         source,
     };
     let file = File::create(&tmp).map_err(io)?;
+    // Rewritten after every episode: min/max statistics but no distinct counts, and no
+    // compression (a row is a few hundred bytes), keep that cheap.
     ParquetWriter::new(file)
-        .with_compression(ParquetCompression::Zstd(None))
-        .with_statistics(StatisticsOptions::full())
+        .with_compression(ParquetCompression::Uncompressed)
+        .with_statistics(StatisticsOptions {
+            distinct_count: false,
+            ..Default::default()
+        })
         .finish(&mut df)
         .map_err(pe)?;
     std::fs::rename(&tmp, path).map_err(|source| TableError::Io {

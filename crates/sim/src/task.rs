@@ -231,12 +231,16 @@ pub struct Env {
     pub max_steps: u32,
     reward_kind: Option<RewardKind>,
     episode: Option<Episode>,
-    field: Option<DistanceField>,
+    /// Distance fields of recent goal sets, the running episode's first (most recent first).
+    fields: Vec<(Vec<Vec2>, DistanceField)>,
     state: AgentState,
     info: Option<StepInfo>,
     running: bool,
     goal_ids: Vec<u16>,
 }
+
+/// Distance fields an environment keeps (goal sets of recent episodes).
+const FIELD_CACHE: usize = 8;
 
 impl Env {
     /// An environment over `geo` for an agent of `config`, rendering `outputs` (None: no images).
@@ -253,7 +257,7 @@ impl Env {
             max_steps: MAX_STEPS,
             reward_kind: None,
             episode: None,
-            field: None,
+            fields: Vec::new(),
             state: AgentState {
                 position: Vec2::ZERO,
                 heading: 0.0,
@@ -286,7 +290,7 @@ impl Env {
 
     /// The running episode's distance field.
     pub fn distance_field(&self) -> Option<&DistanceField> {
-        self.field.as_ref()
+        self.fields.first().map(|(_, f)| f)
     }
 
     /// Overrides the reward (default: ZSON's for ImageNav, Habitat's ObjectNav reward for ObjectNav).
@@ -317,12 +321,18 @@ impl Env {
                 radius: self.config.radius,
             });
         }
-        let reuse = self
-            .episode
-            .as_ref()
-            .is_some_and(|e| e.goal_points() == episode.goal_points());
-        if !reuse {
-            self.field = Some(DistanceField::new(&self.nav, &episode.goal_points()));
+        // Episodes of a house often share a goal set (a category): keep a few fields.
+        let goal = episode.goal_points();
+        match self.fields.iter().position(|(g, _)| *g == goal) {
+            Some(i) => {
+                let f = self.fields.remove(i);
+                self.fields.insert(0, f);
+            }
+            None => {
+                let f = DistanceField::new(&self.nav, &goal);
+                self.fields.insert(0, (goal, f));
+                self.fields.truncate(FIELD_CACHE);
+            }
         }
         self.goal_ids = match &episode.goal {
             Goal::Object(g) => g
@@ -368,7 +378,7 @@ impl Env {
     }
 
     fn distance(&self) -> f32 {
-        self.field.as_ref().map_or(f32::INFINITY, |f| {
+        self.distance_field().map_or(f32::INFINITY, |f| {
             f.distance(&self.nav, self.state.position)
         })
     }
@@ -490,7 +500,7 @@ impl Env {
     /// STOP (for ImageNav after turning to the goal heading); else the first action towards the
     /// heading, of the 12 one step can take, whose step ends geodesically nearest the goal.
     pub fn oracle_action(&self) -> Action {
-        let (Some(ep), Some(field)) = (self.episode.as_ref(), self.field.as_ref()) else {
+        let (Some(ep), Some(field)) = (self.episode.as_ref(), self.distance_field()) else {
             return Action::Stop;
         };
         let p = self.state.position;

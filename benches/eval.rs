@@ -1,0 +1,80 @@
+//! The main job's speed: the random and oracle agents at configuration A (ImageNav, 128×128), one or two threads,
+//! without recording and recording to the `.rrd`, the `.mcap` and the table. Throughput is in
+//! steps (observations recorded); episode setup (house, navigable area, goal distance field)
+//! is part of every episode, as in a real run, but building the episode list is not.
+//!
+//! `cargo bench --profile dev --bench eval`
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use zson::eval::{self, EvalOptions};
+use zson_sim::category::Category;
+use zson_sim::config::AgentConfig;
+use zson_sim::dataset::TaskKind;
+use zson_sim::generator::Split;
+
+fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> EvalOptions {
+    EvalOptions {
+        dataset: None,
+        task: TaskKind::ImageNav,
+        split: Split::Val,
+        episodes: 40,
+        agent: agent.into(),
+        config: AgentConfig::A,
+        seed: 0,
+        max_steps: 500,
+        categories: Category::HM3D.to_vec(),
+        threads,
+        shard: None,
+        resume: false,
+        record: record.then(|| dir.join("bench.rrd")),
+        mcap: record.then(|| dir.join("bench.mcap")),
+        out: record.then(|| dir.to_path_buf()),
+        jpeg_quality: 85,
+        raw_rgb: false,
+        depth: false,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let mut g = c.benchmark_group("eval_random_config_a");
+    g.sample_size(10);
+    // The random agent stops after four steps on average, so its episodes are mostly setup;
+    // the oracle's (about 40 steps) show the per-step cost of recording.
+    // Both cores of the 2-core machine: the files are the same for any thread count.
+    for (agent, name, record, threads) in [
+        ("random", "random/no_recording", false, 1),
+        ("random", "random/rrd_mcap_parquet", true, 1),
+        ("random", "random/rrd_mcap_parquet_2_threads", true, 2),
+        ("oracle", "oracle/no_recording", false, 1),
+        ("oracle", "oracle/rrd_mcap_parquet", true, 1),
+        ("oracle", "oracle/rrd_mcap_parquet_2_threads", true, 2),
+    ] {
+        let opts = options(dir.path(), agent, record, threads);
+        let plan = eval::plan(&opts).expect("the plan");
+        let results = eval::run_planned(&opts, &plan, |_, _, _| {}).expect("a run");
+        let steps: u64 = results
+            .iter()
+            .map(|r| u64::from(r.outcome.num_steps) + 1)
+            .sum();
+        if record && threads == 1 {
+            let bytes: u64 = ["bench.rrd", "bench.mcap", "episodes.parquet"]
+                .iter()
+                .map(|f| std::fs::metadata(dir.path().join(f)).map_or(0, |m| m.len()))
+                .sum();
+            eprintln!(
+                "{agent}: {} episodes, {steps} steps; files {:.1} KB/step in all",
+                results.len(),
+                bytes as f64 / 1000.0 / steps as f64
+            );
+        }
+        g.throughput(Throughput::Elements(steps));
+        g.bench_function(name, |b| {
+            b.iter(|| eval::run_planned(&opts, &plan, |_, _, _| {}).expect("a run"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
