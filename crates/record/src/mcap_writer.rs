@@ -417,40 +417,43 @@ impl McapWriter {
                 width,
                 height,
                 pixels,
-            } => self.put_proto(
-                raw,
-                t,
-                &fg::RawImage {
-                    timestamp,
-                    frame_id: frame.into(),
-                    width: *width,
-                    height: *height,
-                    encoding: "rgb8".into(),
-                    step: width * 3,
-                    data: pixels.clone().into(),
-                },
-            ),
+            } => self.put_raw(raw, t, frame, [*width, *height], "rgb8", 3, pixels.clone()),
             ImageData::Depth {
                 width,
                 height,
                 metres,
             } => {
-                let data: Vec<u8> = metres.iter().flat_map(|d| d.to_le_bytes()).collect();
-                self.put_proto(
-                    raw,
-                    t,
-                    &fg::RawImage {
-                        timestamp,
-                        frame_id: frame.into(),
-                        width: *width,
-                        height: *height,
-                        encoding: "32FC1".into(),
-                        step: width * 4,
-                        data: data.into(),
-                    },
-                )
+                let data = metres.iter().flat_map(|d| d.to_le_bytes()).collect();
+                self.put_raw(raw, t, frame, [*width, *height], "32FC1", 4, data)
             }
         }
+    }
+
+    /// A foxglove.RawImage of `bytes_per_pixel`-byte pixels, row-major.
+    #[allow(clippy::too_many_arguments)]
+    fn put_raw(
+        &mut self,
+        channel: u16,
+        t: u64,
+        frame: &str,
+        [width, height]: [u32; 2],
+        encoding: &str,
+        bytes_per_pixel: u32,
+        data: Vec<u8>,
+    ) -> Result<(), McapError> {
+        self.put_proto(
+            channel,
+            t,
+            &fg::RawImage {
+                timestamp: Some(timestamp(t)),
+                frame_id: frame.into(),
+                width,
+                height,
+                encoding: encoding.into(),
+                step: width * bytes_per_pixel,
+                data: data.into(),
+            },
+        )
     }
 
     /// Copies a message of a file this writer made earlier, unchanged (for `--resume`).
