@@ -32,6 +32,7 @@ fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> 
         jpeg_quality: 85,
         raw_rgb: false,
         depth: false,
+        goal_encoder: Some("concept".into()),
     }
 }
 

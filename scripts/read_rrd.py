@@ -32,6 +32,7 @@ TRANSLATION = ("/world/agent", "Transform3D:translation")
 ROTATION = ("/world/agent", "Transform3D:quaternion")
 REWARD = ("/metrics/reward", "Scalars:scalars")
 DIST = ("/metrics/distance_to_goal", "Scalars:scalars")
+SIM = ("/metrics/goal_similarity", "Scalars:scalars")
 
 
 def _column(rb: pa.RecordBatch, component: str) -> pa.Array | None:
@@ -115,7 +116,7 @@ def main(argv: list[str]) -> int:
         print(f"no recording {rec_id!r} in {path}; have {[e.recording_id for e in entries]}", file=sys.stderr)
         return 1
 
-    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST]
+    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST, SIM]
     cols = read_columns(reader, entry, wanted)
     steps = sorted(set().union(*(cols[w].keys() for w in wanted)))
 
@@ -132,6 +133,7 @@ def main(argv: list[str]) -> int:
         "rotations": first(ROTATION),
         "reward": first(REWARD),
         "distance_to_goal": first(DIST),
+        "goal_similarity": first(SIM),
     }
     json.dump(result, sys.stdout)
     print()

@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, mpsc};
 
 use anyhow::{Context, Result, bail};
+use zson_agent::encoder::{self, GoalEncoder, View, similarity};
 use zson_agent::policy::{self, Policy};
 use zson_record::mcap_writer::McapWriter;
 use zson_record::rrd::RrdWriter;
@@ -77,6 +78,8 @@ pub struct EvalOptions {
     pub raw_rgb: bool,
     /// Record depth images.
     pub depth: bool,
+    /// The goal encoder whose embeddings and goal–view similarities are recorded (None: none).
+    pub goal_encoder: Option<String>,
 }
 
 impl EvalOptions {
@@ -279,6 +282,7 @@ struct HouseCache {
 struct Worker<'a> {
     opts: &'a EvalOptions,
     agent: Box<dyn Policy>,
+    encoder: Option<&'a dyn GoalEncoder>,
     house: Option<HouseCache>,
 }
 
@@ -344,13 +348,22 @@ impl Worker<'_> {
         let env = &mut house.env;
         let mut obs = env.reset(ep)?;
         let cam = opts.config.camera;
-        let (goal_position, goal_rotation, goal_image) = match &ep.goal {
+        let encoder = self.encoder;
+        let (goal_position, goal_rotation, goal_image, goal_embedding) = match &ep.goal {
             Goal::Image { position, heading } => {
+                // The goal image the agent is given: the view from the goal pose.
+                let mut view = Frame::default();
+                let pos = Vec2::from(*position);
+                Renderer::new().render(&geo, &cam, pos, *heading, Outputs::ALL, &mut view);
+                let embedding = encoder
+                    .map(|e| {
+                        e.embed_view(View {
+                            frame: &view,
+                            geometry: &geo,
+                        })
+                    })
+                    .transpose()?;
                 let img = if images {
-                    // The goal image the agent is given: the view from the goal pose.
-                    let mut view = Frame::default();
-                    let pos = Vec2::from(*position);
-                    Renderer::new().render(&geo, &cam, pos, *heading, Outputs::RGB, &mut view);
                     Some(encode_rgb(&view, opts)?)
                 } else {
                     None
@@ -359,9 +372,26 @@ impl Worker<'_> {
                     Some([position[0], 0.0, position[1]]),
                     Some(heading_quaternion(*heading)),
                     img,
+                    embedding,
                 )
             }
-            Goal::Object(_) => (None, None, None),
+            Goal::Object(_) => {
+                let embedding = encoder.map(|e| e.embed_text(&ep.goal_text())).transpose()?;
+                (None, None, None, embedding)
+            }
+        };
+        // The goal–observation similarity the encoder sees at every step.
+        let goal_sim = |obs: &Observation| -> Result<Option<f32>> {
+            match (encoder, &goal_embedding) {
+                (Some(e), Some(g)) => {
+                    let v = e.embed_view(View {
+                        frame: &obs.frame,
+                        geometry: &geo,
+                    })?;
+                    Ok(Some(similarity(&v, g)))
+                }
+                _ => Ok(None),
+            }
         };
         let start = EpisodeStart {
             scene_id: ep.scene_id.clone(),
@@ -374,7 +404,7 @@ impl Worker<'_> {
             },
             agent: agent_name,
             checkpoint: None,
-            goal_encoder: None,
+            goal_encoder: encoder.map(|e| e.name()),
             config: opts.config.name.into(),
             seed: opts.seed,
             start_position: obs.position,
@@ -396,7 +426,7 @@ impl Worker<'_> {
                 .iter()
                 .map(|p| [p.x, 0.0, p.y])
                 .collect(),
-            goal_embedding: None,
+            goal_embedding: goal_embedding.clone(),
             boxes: house.boxes.clone(),
             map: house.map.clone(),
             map_origin: [geo.bounds.min.x, geo.bounds.min.y],
@@ -404,16 +434,19 @@ impl Worker<'_> {
         };
         let info = env.info().cloned().context("reset gave no info")?;
         let mut steps = vec![step_record(ep, &obs, &info, None, opts)?];
+        steps[0].goal_similarity = goal_sim(&obs)?;
         let last = loop {
             let decision = self.agent.act(&obs, env);
             let r = env.step(decision.action)?;
-            steps.push(step_record(
+            let mut rec = step_record(
                 ep,
                 &r.observation,
                 &r.info,
                 Some((&decision, r.reward)),
                 opts,
-            )?);
+            )?;
+            rec.goal_similarity = goal_sim(&r.observation)?;
+            steps.push(rec);
             obs = r.observation;
             if r.done {
                 break r.info;
@@ -552,6 +585,14 @@ fn category_of(ep: &EpisodeRecord) -> String {
         .unwrap_or_else(|| ep.start.task.clone())
 }
 
+/// The run's goal encoder, or a clear error naming `--goal-encoder`.
+pub fn make_encoder(opts: &EvalOptions) -> Result<Option<Box<dyn GoalEncoder>>> {
+    opts.goal_encoder
+        .as_deref()
+        .map(|name| encoder::by_name(name).with_context(|| format!("--goal-encoder {name}")))
+        .transpose()
+}
+
 /// The agent for a worker, or a clear error naming `--agent`.
 pub fn make_agent(name: &str) -> Result<Box<dyn Policy>> {
     policy::by_name(name).with_context(|| {
@@ -603,6 +644,8 @@ pub fn run_planned(
     let room = Condvar::new();
     let abort = AtomicBool::new(false);
     let (tx, rx) = mpsc::sync_channel::<(usize, Result<EpisodeRecord>)>(window);
+    let encoder = make_encoder(opts)?;
+    let encoder = &encoder;
     let outcome: Result<()> = std::thread::scope(|scope| {
         for _ in 0..threads {
             let tx = tx.clone();
@@ -612,6 +655,7 @@ pub fn run_planned(
                     Ok(agent) => Worker {
                         opts,
                         agent,
+                        encoder: encoder.as_deref(),
                         house: None,
                     },
                     Err(e) => {

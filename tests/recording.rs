@@ -135,6 +135,14 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
                 .all(|s| matches!(s.rgb, Some(ImageData::Jpeg { .. })))
         );
         assert_eq!(e.steps.iter().all(|s| s.depth.is_some()), depth);
+        // The default goal encoder's embedding and every step's goal similarity.
+        assert_eq!(e.start.goal_encoder.as_deref(), Some("concept"));
+        assert_eq!(e.start.goal_embedding.as_ref().map(Vec::len), Some(1024));
+        assert!(
+            e.steps
+                .iter()
+                .all(|s| s.goal_similarity.is_some_and(|v| (-1.0..=1.0).contains(&v)))
+        );
     }
     // Python's mcap reader with the protobuf decoder.
     let py = python("read_mcap.py", &[run.mcap.to_str().unwrap()]);
@@ -217,6 +225,12 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
         }
         if let Some(ImageData::Jpeg { bytes, .. }) = &s.rgb {
             assert_eq!(py["rgb_sizes"][k], bytes.len(), "image size at {k}");
+        }
+        if let Some(sim) = s.goal_similarity {
+            assert!(close(
+                py["goal_similarity"][k].as_f64().unwrap(),
+                f64::from(sim)
+            ));
         }
     }
     // `rerun mcap convert` turns the MCAP into images and transforms.
@@ -433,6 +447,7 @@ fn bad_recording_flags_fail_before_any_episode() {
         (vec!["--shard", "3/3"], "--shard 3/3"),
         (vec!["--shard", "a/b"], "--shard a/b"),
         (vec!["--threads", "0"], "--threads 0"),
+        (vec!["--goal-encoder", "clip9"], "--goal-encoder clip9"),
     ] {
         let mut a = args.clone();
         a.extend(["--out", out, "--episodes", "1"]);

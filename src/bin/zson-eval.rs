@@ -90,6 +90,11 @@ struct Args {
     #[arg(long)]
     depth: bool,
 
+    /// Goal encoder whose goal embedding and goal–view similarity are recorded: concept (zson's
+    /// CLIP stand-in, needs no weights) or none.
+    #[arg(long, default_value = "concept")]
+    goal_encoder: String,
+
     /// Folder for episodes.parquet and summary.json.
     #[arg(long, value_name = "DIR", default_value = "recordings")]
     out: PathBuf,
@@ -192,6 +197,15 @@ fn options(a: &Args) -> Result<EvalOptions> {
         bail!("--threads 0: expected at least one thread");
     }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    let goal_encoder = match a.goal_encoder.as_str() {
+        "none" => None,
+        name => {
+            if zson_agent::encoder::by_name(name).is_err() {
+                bail!("--goal-encoder {name}: expected concept or none");
+            }
+            Some(name.to_string())
+        }
+    };
     if let Some(d) = &a.dataset
         && !d.is_file()
     {
@@ -215,6 +229,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
         jpeg_quality: a.jpeg_quality,
         raw_rgb: a.raw_rgb,
         depth: a.depth,
+        goal_encoder,
         categories,
     })
 }

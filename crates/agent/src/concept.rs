@@ -1,0 +1,533 @@
+//! The `concept` goal encoder: a stand-in for CLIP inside zson's houses that needs no weights.
+//!
+//! Every concept (object category, room type, look-alike family, unknown word) has a fixed
+//! random unit vector in a `dim`-dimensional space (1024, like CLIP RN50). A view's content is
+//! the sum of the vectors of the categories its semantic pixels show, weighted by the square root
+//! of their area, and of the rooms its floor, walls and ceiling belong to (weighted by
+//! `room_weight`); a text's content is the sum of the vectors of its words (categories, rooms and
+//! their synonyms: couch → sofa, tv → tv_monitor; rooms by `room_weight`; unknown words their own
+//! vector). Members of a family (dresser / cabinet / chest_of_drawers, desk / table, sofa /
+//! seating) share `family_weight` of their vector, so their cosine is about that.
+//!
+//! Then, as CLIP's embeddings do, the two modalities sit apart (Liang et al. 2022, "Mind the
+//! Gap"): an embedding is `normalize(content + common·u + gap·m + noise·n)` with `u` a direction
+//! shared by all embeddings, `m` the modality's own direction (one for images, one for texts)
+//! and `n` a unit vector drawn from the input itself. With unit content the defaults give a
+//! matched image–text cosine of about 0.30, an unmatched one of about 0.15, and a distance of
+//! about 0.82 between the centroids of image and text embeddings. Deterministic: the same input
+//! always gives the same vector.
+
+use std::collections::HashMap;
+
+use zson_sim::category::Category;
+use zson_sim::geometry::SemanticKind;
+use zson_sim::rng::{Rng, seed_for};
+
+use crate::encoder::{EncoderError, GoalEncoder, View, normalize};
+use zson_sim::room::RoomType;
+
+/// The concept encoder's parameters (see the module documentation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConceptParams {
+    /// Embedding dimension.
+    pub dim: usize,
+    /// Share of a look-alike family's vector in each member's vector (0–1).
+    pub family_weight: f32,
+    /// Weight of rooms against objects in a view's or a text's content.
+    pub room_weight: f32,
+    /// Weight of the direction all embeddings share.
+    pub common: f32,
+    /// Weight of each modality's own direction.
+    pub gap: f32,
+    /// Weight of the per-input noise.
+    pub noise: f32,
+    /// Seed of every random vector.
+    pub seed: u64,
+}
+
+impl Default for ConceptParams {
+    /// CLIP-like numbers: with unit content, the squared norm before normalising is
+    /// 1 + common² + gap² + noise² = 6.67, so a matched pair's cosine is (1 + common²)/6.67 =
+    /// 0.30, an unmatched one's common²/6.67 = 0.15, and the modality centroids are
+    /// gap·√2/√6.67 = 0.82 apart.
+    fn default() -> Self {
+        Self {
+            dim: 1024,
+            family_weight: 0.6,
+            room_weight: 0.35,
+            common: 1.0,
+            gap: 1.497,
+            noise: 1.558,
+            seed: 0x2501_5a05,
+        }
+    }
+}
+
+/// Look-alike families: categories that look alike in real homes and here.
+const FAMILIES: [(&str, &[Category]); 3] = [
+    (
+        "storage",
+        &[
+            Category::Dresser,
+            Category::Cabinet,
+            Category::ChestOfDrawers,
+        ],
+    ),
+    ("table_like", &[Category::Desk, Category::Table]),
+    ("seat_like", &[Category::Sofa, Category::Seating]),
+];
+
+/// Words that name a category or a room other than by its own name.
+const SYNONYMS: [(&str, &str); 33] = [
+    ("couch", "sofa"),
+    ("settee", "sofa"),
+    ("tv", "tv_monitor"),
+    ("television", "tv_monitor"),
+    ("monitor", "tv_monitor"),
+    ("screen", "tv_monitor"),
+    ("fridge", "refrigerator"),
+    ("oven", "stove"),
+    ("cooker", "stove"),
+    ("drawers", "chest_of_drawers"),
+    ("houseplant", "plant"),
+    ("flowers", "plant"),
+    ("bath", "bathtub"),
+    ("tub", "bathtub"),
+    ("wc", "toilet"),
+    ("lavatory", "toilet"),
+    ("painting", "picture"),
+    ("photo", "picture"),
+    ("poster", "picture"),
+    ("armchair", "chair"),
+    ("bench", "seating"),
+    ("wardrobe", "cabinet"),
+    ("cupboard", "cabinet"),
+    ("treadmill", "gym_equipment"),
+    ("basin", "sink"),
+    ("worktop", "counter"),
+    ("pillow", "cushion"),
+    ("lounge", "living_room"),
+    ("study", "office"),
+    ("corridor", "hallway"),
+    ("hall", "hallway"),
+    ("kitchenette", "kitchen"),
+    ("restroom", "bathroom"),
+];
+
+/// Words that carry no concept.
+const STOP_WORDS: [&str; 16] = [
+    "a", "an", "the", "of", "in", "and", "with", "to", "find", "go", "near", "next", "by", "on",
+    "some", "any",
+];
+
+/// The concept encoder.
+#[derive(Debug, Clone)]
+pub struct ConceptEncoder {
+    params: ConceptParams,
+    concepts: HashMap<String, Vec<f32>>,
+    common: Vec<f32>,
+    image_dir: Vec<f32>,
+    text_dir: Vec<f32>,
+}
+
+/// What a word or phrase means to the encoder.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Meaning {
+    Object(Category),
+    Room(RoomType),
+}
+
+fn lookup(word: &str) -> Option<Meaning> {
+    let w = SYNONYMS
+        .iter()
+        .find(|(s, _)| *s == word)
+        .map_or(word, |(_, to)| *to);
+    if let Some(c) = Category::from_name(w) {
+        return Some(Meaning::Object(c));
+    }
+    RoomType::from_name(w).map(Meaning::Room)
+}
+
+impl ConceptEncoder {
+    /// An encoder with `params`.
+    pub fn new(params: ConceptParams) -> Self {
+        let dim = params.dim;
+        let raw = |key: &str| random_unit(dim, seed_for(params.seed, key));
+        let mut concepts = HashMap::new();
+        for c in Category::ALL {
+            let own = raw(&format!("category/{}", c.name()));
+            let v = match FAMILIES.iter().find(|(_, m)| m.contains(&c)) {
+                Some((family, _)) => {
+                    let f = raw(&format!("family/{family}"));
+                    let (a, b) = (
+                        params.family_weight.sqrt(),
+                        (1.0 - params.family_weight).sqrt(),
+                    );
+                    let mut v: Vec<f32> = f.iter().zip(&own).map(|(f, o)| a * f + b * o).collect();
+                    normalize(&mut v);
+                    v
+                }
+                None => own,
+            };
+            concepts.insert(format!("category/{}", c.name()), v);
+        }
+        for r in RoomType::ALL {
+            concepts.insert(
+                format!("room/{}", r.name()),
+                raw(&format!("room/{}", r.name())),
+            );
+        }
+        Self {
+            common: raw("direction/common"),
+            image_dir: raw("direction/image"),
+            text_dir: raw("direction/text"),
+            concepts,
+            params,
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ConceptParams {
+        &self.params
+    }
+
+    fn concept(&self, key: &str) -> Vec<f32> {
+        self.concepts
+            .get(key)
+            .cloned()
+            .unwrap_or_else(|| random_unit(self.params.dim, seed_for(self.params.seed, key)))
+    }
+
+    fn meaning_vector(&self, m: Meaning) -> (Vec<f32>, f32) {
+        match m {
+            Meaning::Object(c) => (self.concept(&format!("category/{}", c.name())), 1.0),
+            Meaning::Room(r) => (
+                self.concept(&format!("room/{}", r.name())),
+                self.params.room_weight,
+            ),
+        }
+    }
+
+    /// The image embedding of a view showing `shown` (what, and the fraction of the image).
+    fn image_of(&self, shown: &[(Meaning, f32)]) -> Vec<f32> {
+        let mut content = vec![0.0f32; self.params.dim];
+        let mut key = String::from("view");
+        for &(m, area) in shown {
+            let (v, w) = self.meaning_vector(m);
+            let w = w * area.sqrt();
+            content.iter_mut().zip(&v).for_each(|(x, y)| *x += w * y);
+            let name = match m {
+                Meaning::Object(c) => c.name(),
+                Meaning::Room(r) => r.name(),
+            };
+            key.push_str(&format!("/{name}:{area:.3}"));
+        }
+        self.finish(content, &self.image_dir, &key)
+    }
+
+    /// Content plus the shared and modality directions and the input's noise, normalised.
+    fn finish(&self, mut content: Vec<f32>, modality: &[f32], noise_key: &str) -> Vec<f32> {
+        normalize(&mut content);
+        let p = &self.params;
+        let noise = random_unit(p.dim, seed_for(p.seed, noise_key));
+        for i in 0..p.dim {
+            content[i] += p.common * self.common[i] + p.gap * modality[i] + p.noise * noise[i];
+        }
+        normalize(&mut content);
+        content
+    }
+
+    /// The words of a text, with multi-word names ("chest of drawers", "living room") joined.
+    fn words(text: &str) -> Vec<String> {
+        let lower = text.to_lowercase();
+        let raw: Vec<&str> = lower
+            .split(|c: char| !c.is_alphanumeric())
+            .filter(|w| !w.is_empty())
+            .collect();
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < raw.len() {
+            // Longest phrase first: three words, then two, then one.
+            let mut taken = 1;
+            for n in (2..=3).rev() {
+                if i + n <= raw.len() {
+                    let phrase = raw[i..i + n].join("_");
+                    if lookup(&phrase).is_some() {
+                        out.push(phrase);
+                        taken = n;
+                        break;
+                    }
+                }
+            }
+            if taken == 1 {
+                out.push(raw[i].to_string());
+            }
+            i += taken;
+        }
+        out
+    }
+}
+
+/// A unit vector with independent normal components, from `seed`.
+fn random_unit(dim: usize, seed: u64) -> Vec<f32> {
+    let mut rng = Rng::new(seed);
+    let mut v = Vec::with_capacity(dim);
+    while v.len() < dim {
+        // Box–Muller: two normals from two uniforms.
+        let u1 = rng.f32().max(1e-7);
+        let u2 = rng.f32();
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (std::f32::consts::TAU * u2).sin_cos();
+        v.push(r * c);
+        if v.len() < dim {
+            v.push(r * s);
+        }
+    }
+    normalize(&mut v);
+    v
+}
+
+impl GoalEncoder for ConceptEncoder {
+    fn name(&self) -> String {
+        "concept".into()
+    }
+
+    fn dim(&self) -> usize {
+        self.params.dim
+    }
+
+    fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {
+        let frame = view.frame;
+        if frame.semantic.len() != frame.width * frame.height || frame.semantic.is_empty() {
+            return Err(EncoderError::MissingOutput {
+                encoder: "concept",
+                what: "semantic pixels",
+            });
+        }
+        let geo = view.geometry;
+        let mut shown: Vec<(Meaning, f32)> = Vec::new();
+        let mut rooms: HashMap<u16, f32> = HashMap::new();
+        let mut objects: HashMap<Category, f32> = HashMap::new();
+        for (id, fraction) in frame.coverage() {
+            let Some(info) = geo.semantic_info(id) else {
+                continue;
+            };
+            match info.kind {
+                SemanticKind::Object(c) => *objects.entry(c).or_default() += fraction,
+                SemanticKind::Floor | SemanticKind::Wall | SemanticKind::Ceiling => {
+                    if let Some(r) = info.room {
+                        *rooms.entry(r).or_default() += fraction;
+                    }
+                }
+                SemanticKind::Void => {}
+            }
+        }
+        // Sorted, so that the sum (and the noise key) does not depend on hash order.
+        let mut objects: Vec<(Category, f32)> = objects.into_iter().collect();
+        objects.sort_by_key(|(c, _)| c.index());
+        shown.extend(objects.into_iter().map(|(c, a)| (Meaning::Object(c), a)));
+        let mut kinds: Vec<(RoomType, f32)> = Vec::new();
+        for (r, area) in rooms {
+            if let Some(room) = geo.scene.rooms.get(r as usize) {
+                match kinds.iter_mut().find(|(k, _)| *k == room.kind) {
+                    Some((_, a)) => *a += area,
+                    None => kinds.push((room.kind, area)),
+                }
+            }
+        }
+        kinds.sort_by_key(|(k, _)| k.name());
+        shown.extend(kinds.into_iter().map(|(r, a)| (Meaning::Room(r), a)));
+        Ok(self.image_of(&shown))
+    }
+
+    fn embed_text(&self, text: &str) -> Result<Vec<f32>, EncoderError> {
+        let mut content = vec![0.0f32; self.params.dim];
+        for word in Self::words(text) {
+            if STOP_WORDS.contains(&word.as_str()) {
+                continue;
+            }
+            let (v, w) = match lookup(&word) {
+                Some(m) => self.meaning_vector(m),
+                // Unknown words get a vector of their own, matching nothing else.
+                None => (self.concept(&format!("word/{word}")), 1.0),
+            };
+            content.iter_mut().zip(&v).for_each(|(x, y)| *x += w * y);
+        }
+        Ok(self.finish(
+            content,
+            &self.text_dir,
+            &format!("text/{}", text.trim().to_lowercase()),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::encoder::similarity;
+    use std::sync::Arc;
+    use zson_sim::config::AgentConfig;
+    use zson_sim::episodes::objectnav_episodes;
+    use zson_sim::generator::{SceneGenerator, Split};
+    use zson_sim::geom::{Vec2, heading_of};
+    use zson_sim::geometry::SceneGeometry;
+    use zson_sim::nav::NavGrid;
+    use zson_sim::render::{Frame, Outputs, Renderer};
+    use zson_sim::task::Goal;
+
+    fn enc() -> ConceptEncoder {
+        ConceptEncoder::new(ConceptParams::default())
+    }
+
+    fn image(e: &ConceptEncoder, c: Category) -> Vec<f32> {
+        e.image_of(&[(Meaning::Object(c), 0.3)])
+    }
+
+    fn text(e: &ConceptEncoder, t: &str) -> Vec<f32> {
+        e.embed_text(t).unwrap()
+    }
+
+    #[test]
+    fn embeddings_are_unit_length_deterministic_and_1024_wide() {
+        let e = enc();
+        let t = text(&e, "sofa");
+        assert_eq!(t.len(), 1024);
+        assert!((similarity(&t, &t) - 1.0).abs() < 1e-4);
+        assert_eq!(t, text(&enc(), "sofa"));
+        assert_eq!(image(&e, Category::Bed), image(&enc(), Category::Bed));
+    }
+
+    #[test]
+    fn clip_like_numbers_matched_unmatched_and_the_modality_gap() {
+        let e = enc();
+        let (mut matched, mut unmatched, mut n_un) = (0.0, 0.0, 0);
+        let mut ci = vec![0.0f32; 1024];
+        let mut ct = vec![0.0f32; 1024];
+        for a in Category::ALL {
+            let ia = image(&e, a);
+            let ta = text(&e, a.name());
+            matched += similarity(&ia, &ta);
+            ci.iter_mut().zip(&ia).for_each(|(x, y)| *x += y / 25.0);
+            ct.iter_mut().zip(&ta).for_each(|(x, y)| *x += y / 25.0);
+            for b in Category::ALL {
+                let related = FAMILIES
+                    .iter()
+                    .any(|(_, m)| m.contains(&a) && m.contains(&b));
+                if a != b && !related {
+                    unmatched += similarity(&ia, &text(&e, b.name()));
+                    n_un += 1;
+                }
+            }
+        }
+        let (matched, unmatched) = (matched / 25.0, unmatched / n_un as f32);
+        assert!((0.25..0.35).contains(&matched), "matched {matched}");
+        assert!((0.10..0.20).contains(&unmatched), "unmatched {unmatched}");
+        let gap: f32 = ci
+            .iter()
+            .zip(&ct)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt();
+        assert!((0.74..0.90).contains(&gap), "modality gap {gap}");
+    }
+
+    #[test]
+    fn look_alikes_synonyms_phrases_and_rooms() {
+        let e = enc();
+        let dresser = image(&e, Category::Dresser);
+        let near = similarity(&dresser, &text(&e, "cabinet"));
+        let far = similarity(&dresser, &text(&e, "toilet"));
+        assert!(near > far + 0.05, "cabinet {near} vs toilet {far}");
+        for (word, cat) in [
+            ("couch", Category::Sofa),
+            ("TV", Category::TvMonitor),
+            ("chest of drawers", Category::ChestOfDrawers),
+            ("the fridge", Category::Refrigerator),
+        ] {
+            let i = image(&e, cat);
+            let m = similarity(&i, &text(&e, word));
+            let other = similarity(&i, &text(&e, "toilet"));
+            assert!(m > other + 0.08, "{word}: {m} vs {other}");
+        }
+        // A room word pulls towards views of that room.
+        let kitchen_view = e.image_of(&[
+            (Meaning::Object(Category::Sink), 0.2),
+            (Meaning::Room(RoomType::Kitchen), 0.6),
+        ]);
+        let bath_view = e.image_of(&[
+            (Meaning::Object(Category::Sink), 0.2),
+            (Meaning::Room(RoomType::Bathroom), 0.6),
+        ]);
+        let t = text(&e, "kitchen sink");
+        assert!(similarity(&kitchen_view, &t) > similarity(&bath_view, &t));
+    }
+
+    #[test]
+    fn unknown_words_match_nothing() {
+        let e = enc();
+        let t = text(&e, "zebra");
+        let mut mean = 0.0;
+        for c in Category::ALL {
+            let s = similarity(&image(&e, c), &t);
+            // The unmatched level (0.15) give or take the noise: well below a match (0.30).
+            assert!(s < 0.25, "zebra ~ {c}: {s}");
+            mean += s / 25.0;
+        }
+        assert!(mean < 0.18, "zebra's mean similarity {mean}");
+    }
+
+    #[test]
+    fn a_rendered_view_of_an_object_matches_its_name() {
+        let e = enc();
+        let scene = SceneGenerator::new().split_scene(Split::Val, 0).unwrap();
+        let geo = Arc::new(SceneGeometry::new(scene).unwrap());
+        let cfg = AgentConfig::B;
+        let nav = NavGrid::new(&geo, cfg.radius, cfg.height);
+        let eps = objectnav_episodes(&geo, &nav, &Category::HM3D, 6, 1, 1.0);
+        let mut checked = 0;
+        for ep in &eps {
+            let Goal::Object(g) = &ep.goal else { continue };
+            let inst = &g.instances[0];
+            let Some(vp) = inst.view_points.first() else {
+                continue;
+            };
+            let (from, to) = (Vec2::from(*vp), Vec2::from(inst.position));
+            let mut frame = Frame::default();
+            Renderer::new().render(
+                &geo,
+                &cfg.camera,
+                from,
+                heading_of(to - from),
+                Outputs::ALL,
+                &mut frame,
+            );
+            let v = e
+                .embed_view(View {
+                    frame: &frame,
+                    geometry: &geo,
+                })
+                .unwrap();
+            let own = similarity(&v, &text(&e, g.category.name()));
+            let best_other = Category::HM3D
+                .iter()
+                .filter(|c| **c != g.category)
+                .map(|c| similarity(&v, &text(&e, c.name())))
+                .fold(f32::MIN, f32::max);
+            assert!(own > best_other, "{}: {own} vs {best_other}", g.category);
+            checked += 1;
+        }
+        assert!(checked >= 3, "only {checked} goals checked");
+        let empty = Frame {
+            width: 4,
+            height: 4,
+            ..Default::default()
+        };
+        assert!(
+            e.embed_view(View {
+                frame: &empty,
+                geometry: &geo
+            })
+            .is_err()
+        );
+    }
+}

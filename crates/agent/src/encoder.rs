@@ -1,0 +1,71 @@
+//! Goal encoders: one trait for everything that embeds a view and a text into one space, as CLIP
+//! does for ZSON. Outputs are L2-normalised, so a dot product is a cosine similarity.
+
+use zson_sim::geometry::SceneGeometry;
+use zson_sim::render::Frame;
+
+use crate::concept::{ConceptEncoder, ConceptParams};
+
+/// What an encoder sees of a view: the rendered frame (RGB for CLIP; the semantic pixels for the
+/// concept encoder) and the house it was rendered in (to name what the semantic ids stand for).
+#[derive(Clone, Copy)]
+pub struct View<'a> {
+    /// The frame.
+    pub frame: &'a Frame,
+    /// The house.
+    pub geometry: &'a SceneGeometry,
+}
+
+/// Errors of the goal encoders.
+#[derive(Debug, thiserror::Error)]
+pub enum EncoderError {
+    /// The encoder needs an output the frame was rendered without.
+    #[error("the {encoder} encoder needs {what} in the frame")]
+    MissingOutput {
+        /// The encoder.
+        encoder: &'static str,
+        /// What is missing.
+        what: &'static str,
+    },
+    /// The encoder's name is not one this build knows.
+    #[error("unknown goal encoder {0:?} (expected {ENCODERS})")]
+    Unknown(String),
+}
+
+/// The encoders `by_name` knows, for messages.
+pub const ENCODERS: &str = "concept";
+
+/// Embeds views and texts into one L2-normalised space.
+pub trait GoalEncoder: Send + Sync {
+    /// The name, as `--goal-encoder` takes it.
+    fn name(&self) -> String;
+    /// Dimension of the embeddings.
+    fn dim(&self) -> usize;
+    /// Embeds a view (image goal or observation).
+    fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError>;
+    /// Embeds a text (an object goal: "sofa", "kitchen sink", "a sink and a stove").
+    fn embed_text(&self, text: &str) -> Result<Vec<f32>, EncoderError>;
+}
+
+/// Cosine similarity of two L2-normalised embeddings.
+pub fn similarity(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Scales `v` to unit length (a zero vector stays zero).
+pub fn normalize(v: &mut [f32]) {
+    let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    if n > 0.0 {
+        for x in v {
+            *x /= n;
+        }
+    }
+}
+
+/// The encoder `name` names: `concept` (default parameters).
+pub fn by_name(name: &str) -> Result<Box<dyn GoalEncoder>, EncoderError> {
+    match name {
+        "concept" => Ok(Box::new(ConceptEncoder::new(ConceptParams::default()))),
+        other => Err(EncoderError::Unknown(other.to_string())),
+    }
+}
