@@ -17,6 +17,7 @@
 //! about 0.82 between the centroids of image and text embeddings. Deterministic: the same input
 //! always gives the same vector.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 use zson_sim::category::Category;
@@ -191,14 +192,17 @@ impl ConceptEncoder {
         &self.params
     }
 
-    fn concept(&self, key: &str) -> Vec<f32> {
-        self.concepts
-            .get(key)
-            .cloned()
-            .unwrap_or_else(|| random_unit(self.params.dim, seed_for(self.params.seed, key)))
+    fn concept(&self, key: &str) -> Cow<'_, [f32]> {
+        match self.concepts.get(key) {
+            Some(v) => Cow::Borrowed(v),
+            None => Cow::Owned(random_unit(
+                self.params.dim,
+                seed_for(self.params.seed, key),
+            )),
+        }
     }
 
-    fn meaning_vector(&self, m: Meaning) -> (Vec<f32>, f32) {
+    fn meaning_vector(&self, m: Meaning) -> (Cow<'_, [f32]>, f32) {
         match m {
             Meaning::Object(c) => (self.concept(&format!("category/{}", c.name())), 1.0),
             Meaning::Room(r) => (
@@ -215,7 +219,10 @@ impl ConceptEncoder {
         for &(m, area) in shown {
             let (v, w) = self.meaning_vector(m);
             let w = w * area.sqrt();
-            content.iter_mut().zip(&v).for_each(|(x, y)| *x += w * y);
+            content
+                .iter_mut()
+                .zip(v.iter())
+                .for_each(|(x, y)| *x += w * y);
             let name = match m {
                 Meaning::Object(c) => c.name(),
                 Meaning::Room(r) => r.name(),
@@ -229,7 +236,7 @@ impl ConceptEncoder {
     fn finish(&self, mut content: Vec<f32>, modality: &[f32], noise_key: &str) -> Vec<f32> {
         normalize(&mut content);
         let p = &self.params;
-        let noise = random_unit(p.dim, seed_for(p.seed, noise_key));
+        let noise = noise_unit(p.dim, seed_for(p.seed, noise_key));
         for i in 0..p.dim {
             content[i] += p.common * self.common[i] + p.gap * modality[i] + p.noise * noise[i];
         }
@@ -283,6 +290,15 @@ fn random_unit(dim: usize, seed: u64) -> Vec<f32> {
             v.push(r * s);
         }
     }
+    normalize(&mut v);
+    v
+}
+
+/// A unit vector in a random direction, from `seed`: uniform components, cheaper than
+/// [`random_unit`] for the per-input noise, which only needs to point somewhere new each time.
+fn noise_unit(dim: usize, seed: u64) -> Vec<f32> {
+    let mut rng = Rng::new(seed);
+    let mut v: Vec<f32> = (0..dim).map(|_| 2.0 * rng.f32() - 1.0).collect();
     normalize(&mut v);
     v
 }
@@ -351,7 +367,10 @@ impl GoalEncoder for ConceptEncoder {
                 // Unknown words get a vector of their own, matching nothing else.
                 None => (self.concept(&format!("word/{word}")), 1.0),
             };
-            content.iter_mut().zip(&v).for_each(|(x, y)| *x += w * y);
+            content
+                .iter_mut()
+                .zip(v.iter())
+                .for_each(|(x, y)| *x += w * y);
         }
         Ok(self.finish(
             content,
