@@ -91,7 +91,8 @@ struct Args {
     depth: bool,
 
     /// Goal encoder whose goal embedding and goal–view similarity are recorded: concept (zson's
-    /// CLIP stand-in, needs no weights) or none.
+    /// CLIP stand-in, needs no weights), clip:PATH (a TorchScript CLIP archive such as OpenAI's
+    /// RN50.pt) or none.
     #[arg(long, default_value = "concept")]
     goal_encoder: String,
 
@@ -199,12 +200,12 @@ fn options(a: &Args) -> Result<EvalOptions> {
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     let goal_encoder = match a.goal_encoder.as_str() {
         "none" => None,
-        name => {
-            if zson_agent::encoder::by_name(name).is_err() {
-                bail!("--goal-encoder {name}: expected concept or none");
-            }
+        name if name == "concept" || name.starts_with("clip:") => {
+            // Loads the model once here so that a bad archive fails before any episode.
+            zson_agent::encoder::by_name(name).with_context(|| format!("--goal-encoder {name}"))?;
             Some(name.to_string())
         }
+        name => bail!("--goal-encoder {name}: expected concept, clip:PATH or none"),
     };
     if let Some(d) = &a.dataset
         && !d.is_file()

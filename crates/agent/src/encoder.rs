@@ -4,6 +4,9 @@
 use zson_sim::geometry::SceneGeometry;
 use zson_sim::render::Frame;
 
+use std::path::Path;
+
+use crate::clip::{ClipEncoder, ClipError};
 use crate::concept::{ConceptEncoder, ConceptParams};
 
 /// What an encoder sees of a view: the rendered frame (RGB for CLIP; the semantic pixels for the
@@ -30,10 +33,16 @@ pub enum EncoderError {
     /// The encoder's name is not one this build knows.
     #[error("unknown goal encoder {0:?} (expected {ENCODERS})")]
     Unknown(String),
+    /// A CLIP archive could not be used.
+    #[error(transparent)]
+    Clip(#[from] ClipError),
+    /// The model failed on an input.
+    #[error("the goal encoder's model failed: {0}")]
+    Model(String),
 }
 
 /// The encoders `by_name` knows, for messages.
-pub const ENCODERS: &str = "concept";
+pub const ENCODERS: &str = "concept or clip:PATH";
 
 /// Embeds views and texts into one L2-normalised space.
 pub trait GoalEncoder: Send + Sync {
@@ -62,10 +71,17 @@ pub fn normalize(v: &mut [f32]) {
     }
 }
 
-/// The encoder `name` names: `concept` (default parameters).
+/// The encoder `name` names: `concept` (default parameters) or `clip:PATH` (a TorchScript CLIP
+/// archive, on the GPU when there is one).
 pub fn by_name(name: &str) -> Result<Box<dyn GoalEncoder>, EncoderError> {
     match name {
         "concept" => Ok(Box::new(ConceptEncoder::new(ConceptParams::default()))),
-        other => Err(EncoderError::Unknown(other.to_string())),
+        _ => match name.strip_prefix("clip:") {
+            Some(path) if !path.is_empty() => Ok(Box::new(ClipEncoder::load(
+                Path::new(path),
+                tch::Device::cuda_if_available(),
+            )?)),
+            _ => Err(EncoderError::Unknown(name.to_string())),
+        },
     }
 }

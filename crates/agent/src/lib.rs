@@ -1,6 +1,7 @@
 //! zson-agent: navigation agents on tch (libtorch) — goal encoders, the SemanticNav policy, PPO
 //! training and the baselines — behind one `Policy` trait that the evaluation loop drives.
 
+pub mod clip;
 pub mod concept;
 pub mod device;
 pub mod encoder;
