@@ -124,8 +124,16 @@ def main(argv: list[str]) -> int:
         return [cols[w][s][0] if cols[w].get(s) else None for s in steps]
 
     blobs = [bytes(b) if b is not None else None for b in first(RGB)]
+    # The layout: the views of the file's blueprint store(s).
+    views = set()
+    for bp in reader.blueprints():
+        for chunk in _stream(reader, bp):
+            path = chunk.entity_path
+            if path.startswith("/view/") and path.count("/") == 2:
+                views.add(path)
     result = {
         "recordings": recordings,
+        "blueprint_views": len(views),
         "steps": steps,
         "rgb_sizes": [len(b) if b is not None else None for b in blobs],
         "rgb_sha256": [hashlib.sha256(b).hexdigest() if b is not None else None for b in blobs],

@@ -186,6 +186,7 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
     let chosen = eps.last().unwrap();
     let id = format!("{}/{}", chosen.start.scene_id, chosen.start.episode_id);
     let py = python("read_rrd.py", &[run.rrd.to_str().unwrap(), &id]);
+    assert_eq!(py["blueprint_views"], 11, "the blueprint's views");
     let recs = py["recordings"].as_array().unwrap();
     assert_eq!(recs.len(), episodes);
     let name = recs.iter().find(|r| r["id"] == id.as_str()).unwrap()["name"]
@@ -463,4 +464,48 @@ fn bad_recording_flags_fail_before_any_episode() {
             "{args:?} left a table"
         );
     }
+}
+
+#[test]
+fn raw_rgb_is_recorded_as_raw_images_in_both_formats() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Run::new(dir.path(), "raw");
+    run.eval(&[
+        "--config",
+        "A",
+        "--agent",
+        "random",
+        "--episodes",
+        "1",
+        "--max-steps",
+        "10",
+        "--raw-rgb",
+    ]);
+    let (ok, out) = rerun(&["rrd", "verify", run.rrd.to_str().unwrap()]);
+    assert!(ok, "{out}");
+    let eps = read_episodes(&run.mcap, ReadOptions { images: true }).unwrap();
+    for s in &eps[0].steps {
+        match &s.rgb {
+            Some(ImageData::Rgb {
+                width,
+                height,
+                pixels,
+            }) => assert_eq!(pixels.len() as u32, width * height * 3),
+            other => panic!("expected raw RGB, got {other:?}"),
+        }
+    }
+    let py = python("read_mcap.py", &[run.mcap.to_str().unwrap()]);
+    assert_eq!(
+        py["topics"]["/camera/rgb_raw"]["schema"],
+        "foxglove.RawImage"
+    );
+    let img = py["images"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|i| i["topic"] == "/camera/rgb_raw")
+        .unwrap()
+        .clone();
+    assert_eq!(img["format"], "rgb8");
+    assert_eq!(img["bytes"], 128 * 128 * 3);
 }

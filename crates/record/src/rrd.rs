@@ -678,8 +678,13 @@ enum Part {
 impl Part {
     fn path(&self) -> String {
         match self {
-            Part::View(v) => format!("view/{}", uuid_text(part_id(v.name))),
-            Part::Container(_, name, _, _) => format!("container/{}", uuid_text(part_id(name))),
+            Part::View(v) => format!("view/{}", uuid_text(part_id(&format!("view/{}", v.name)))),
+            Part::Container(_, name, _, _) => {
+                format!(
+                    "container/{}",
+                    uuid_text(part_id(&format!("container/{name}")))
+                )
+            }
         }
     }
 
