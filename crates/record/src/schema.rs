@@ -119,12 +119,15 @@ pub struct EpisodeStart {
     /// Episode id.
     pub episode_id: String,
     /// "objectnav" or "imagenav".
+    #[serde(default)]
     pub task: String,
     /// The goal text (ObjectNav) or description (ImageNav).
     pub goal: String,
     /// The goal category, for ObjectNav.
+    #[serde(default)]
     pub goal_category: Option<String>,
     /// Agent name.
+    #[serde(default)]
     pub agent: String,
     /// The policy checkpoint, when the agent has one.
     #[serde(default)]
@@ -133,14 +136,18 @@ pub struct EpisodeStart {
     #[serde(default)]
     pub goal_encoder: Option<String>,
     /// Agent configuration ("A", "B").
+    #[serde(default)]
     pub config: String,
     /// Run seed.
+    #[serde(default)]
     pub seed: u64,
     /// Start position `[x, y, z]`.
     pub start_position: [f32; 3],
     /// Start rotation `[x, y, z, w]`.
+    #[serde(default)]
     pub start_rotation: [f32; 4],
     /// Geodesic start-to-goal distance.
+    #[serde(default)]
     pub geodesic_distance: f32,
     /// ImageNav: the goal position `[x, y, z]`.
     #[serde(default)]
@@ -152,6 +159,7 @@ pub struct EpisodeStart {
     #[serde(skip)]
     pub goal_image: Option<ImageData>,
     /// Camera intrinsics (fx, fy, cx, cy) and resolution.
+    #[serde(default)]
     pub camera: CameraInfo,
     /// The shortest path's waypoints `[x, y, z]`.
     #[serde(default)]
@@ -166,13 +174,15 @@ pub struct EpisodeStart {
     #[serde(skip)]
     pub map: Option<ImageData>,
     /// Map pixel of world `[x, z]`: `px = (x - origin_x) * ppm`.
+    #[serde(default)]
     pub map_origin: [f32; 2],
     /// Map pixels per metre.
+    #[serde(default)]
     pub map_pixels_per_metre: f32,
 }
 
 /// A pinhole camera.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct CameraInfo {
     /// Width, pixels.
     pub width: u32,
@@ -206,6 +216,7 @@ pub struct StepRecord {
     #[serde(default)]
     pub reward_terms: [f32; 5],
     /// Geodesic distance to goal.
+    #[serde(deserialize_with = "infinite_if_null")]
     pub distance_to_goal: f32,
     /// Angle to goal heading (ImageNav), radians.
     #[serde(default)]
@@ -236,6 +247,16 @@ pub struct StepRecord {
     pub depth: Option<ImageData>,
 }
 
+/// JSON has no infinity: serde writes an unreachable goal's infinite distance as `null`, and
+/// this reads it back.
+fn infinite_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::INFINITY))
+}
+
+fn infinite() -> f32 {
+    f32::INFINITY
+}
+
 /// Names of [`StepRecord::reward_terms`], in order.
 pub const REWARD_TERMS: [&str; 5] = [
     "success",
@@ -260,20 +281,26 @@ pub struct EpisodeOutcome {
     /// SPL.
     pub spl: f32,
     /// SoftSPL.
+    #[serde(default)]
     pub soft_spl: f32,
     /// Final geodesic distance to goal.
+    #[serde(default = "infinite", deserialize_with = "infinite_if_null")]
     pub distance_to_goal: f32,
     /// Final angle to the goal heading (ImageNav), radians.
     #[serde(default)]
     pub angle_to_goal: f32,
     /// Collisions.
     #[serde(rename = "collisions.count")]
+    #[serde(default)]
     pub collisions: u32,
     /// Number of actions.
+    #[serde(default)]
     pub num_steps: u32,
     /// Walked path length, metres.
+    #[serde(default)]
     pub path_length: f32,
     /// "success", "stopped_outside" or "step_limit".
+    #[serde(default)]
     pub outcome: String,
 }
 
@@ -292,5 +319,30 @@ impl EpisodeRecord {
     /// The episode key `(scene_id, episode_id)`.
     pub fn key(&self) -> (&str, &str) {
         (&self.start.scene_id, &self.start.episode_id)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unreachable_goal_round_trips_through_json() {
+        let o: EpisodeOutcome = serde_json::from_str(
+            r#"{"scene_id": "s", "episode_id": "1", "success": 0.0, "spl": 0.0, "distance_to_goal": null}"#,
+        )
+        .unwrap();
+        assert!(o.distance_to_goal.is_infinite());
+        let back: EpisodeOutcome =
+            serde_json::from_str(&serde_json::to_string(&o).unwrap()).unwrap();
+        assert_eq!(back, o);
+        let minimal: EpisodeOutcome = serde_json::from_str(
+            r#"{"scene_id": "s", "episode_id": "1", "success": 1.0, "spl": 0.5}"#,
+        )
+        .unwrap();
+        assert!(
+            minimal.distance_to_goal.is_infinite(),
+            "unknown distance reads as infinite"
+        );
     }
 }

@@ -136,3 +136,50 @@ fn tiny_mcap_reads_back_message_for_message_in_python() {
         .collect();
     assert_eq!(got, expected);
 }
+
+/// Another producer (Python's `mcap` writer, as a Habitat run would use) in zson's schema, with
+/// only the fields such a producer has.
+const WRITE_FOREIGN_MCAP_PY: &str = r#"
+import json, sys
+from mcap.writer import Writer
+with open(sys.argv[1], "wb") as f:
+    w = Writer(f)
+    w.start()
+    schema = w.register_schema(name="zson.Episode", encoding="jsonschema", data=b"{}")
+    ep = w.register_channel(topic="/episode", message_encoding="json", schema_id=schema)
+    st_schema = w.register_schema(name="zson.Step", encoding="jsonschema", data=b"{}")
+    st = w.register_channel(topic="/step", message_encoding="json", schema_id=st_schema)
+    def put(ch, t, v):
+        w.add_message(channel_id=ch, log_time=t, publish_time=t, data=json.dumps(v).encode())
+    put(ep, 0, {"event": "start", "scene_id": "hm3d/val/00800", "episode_id": "17",
+                "goal": "chair", "start_position": [1.0, 0.0, 2.0]})
+    for k in range(3):
+        put(st, k, {"episode_id": "17", "step": k, "position": [1.0 + 0.25 * k, 0.0, 2.0],
+                    "rotation": [0.0, 0.0, 0.0, 1.0], "reward": -0.01,
+                    "distance_to_goal": None if k == 0 else 3.0 - 0.25 * k, "action": None if k == 0 else 1})
+    put(ep, 3, {"event": "end", "scene_id": "hm3d/val/00800", "episode_id": "17",
+                "success": 0.0, "spl": 0.0, "num_steps": 2})
+    w.finish()
+"#;
+
+#[test]
+fn the_rust_reader_reads_another_producers_mcap_in_the_same_schema() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("habitat.mcap");
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().unwrap();
+    cmd.arg("-c").arg(WRITE_FOREIGN_MCAP_PY).arg(&path);
+    let (ok, _, err) = PythonEnv::run(cmd, "python").unwrap();
+    assert!(ok, "python mcap writer failed:\n{err}");
+    let eps = zson_record::mcap_reader::read_episodes(&path, Default::default()).unwrap();
+    assert_eq!(eps.len(), 1);
+    let e = &eps[0];
+    assert_eq!(e.start.scene_id, "hm3d/val/00800");
+    assert_eq!(e.start.goal, "chair");
+    assert_eq!(e.steps.len(), 3);
+    assert!(e.steps[0].distance_to_goal.is_infinite());
+    assert_eq!(e.steps[2].distance_to_goal, 2.5);
+    assert_eq!(e.steps[1].action, Some(1));
+    assert_eq!(e.outcome.num_steps, 2);
+    assert!(e.outcome.distance_to_goal.is_infinite());
+}
