@@ -291,6 +291,7 @@ fn ensure_house<'h>(
     cache: &'h mut Option<HouseCache>,
     opts: &EvalOptions,
     scene_id: &str,
+    agent_needs: Outputs,
 ) -> Result<&'h mut HouseCache> {
     {
         if cache.as_ref().map(|h| h.geo.scene.id.as_str()) != Some(scene_id) {
@@ -300,8 +301,8 @@ fn ensure_house<'h>(
             let geo = &Arc::new(SceneGeometry::new(scene)?);
             let images = opts.records_images();
             let outputs = Outputs {
-                rgb: images,
-                depth: images && opts.depth,
+                rgb: images || agent_needs.rgb,
+                depth: (images && opts.depth) || agent_needs.depth,
                 // Semantic pixels give the goal's visible fraction, recorded every step.
                 semantic: true,
             };
@@ -343,7 +344,8 @@ impl Worker<'_> {
         self.agent.reset(ep, seed_for(opts.seed, &key));
         let agent_name = self.agent.name().to_string();
         let images = opts.records_images();
-        let house = ensure_house(&mut self.house, opts, &ep.scene_id)?;
+        let needs = self.agent.outputs();
+        let house = ensure_house(&mut self.house, opts, &ep.scene_id, needs)?;
         let geo = house.geo.clone();
         let env = &mut house.env;
         let mut obs = env.reset(ep)?;

@@ -37,7 +37,8 @@ struct Args {
     #[arg(long, default_value_t = 20)]
     episodes: usize,
 
-    /// Agent: random (uniform over the four actions) or oracle (shortest-path follower).
+    /// Agent: random (uniform over the four actions), oracle (shortest-path follower) or frontier
+    /// (CoW-style zero-shot explorer: depth map, frontiers, goal-encoder localisation).
     #[arg(long, default_value = "oracle")]
     agent: String,
 

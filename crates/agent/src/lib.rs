@@ -5,4 +5,5 @@ pub mod clip;
 pub mod concept;
 pub mod device;
 pub mod encoder;
+pub mod frontier;
 pub mod policy;

@@ -2,6 +2,7 @@
 //! uniform random agent and the shortest-path oracle.
 
 use zson_sim::motion::Action;
+use zson_sim::render::Outputs;
 use zson_sim::rng::Rng;
 use zson_sim::task::{Env, Episode, Observation};
 
@@ -23,8 +24,17 @@ pub trait Policy: Send {
     fn name(&self) -> &str;
     /// Starts an episode; `seed` is derived from the run seed and the episode key.
     fn reset(&mut self, episode: &Episode, seed: u64);
-    /// Chooses an action. `env` gives privileged access (only the oracle uses it).
+    /// Chooses an action. `env` gives privileged access (only the oracle uses it; others read
+    /// the camera and body configuration and, for the concept encoder, the semantic table).
     fn act(&mut self, observation: &Observation, env: &Env) -> Decision;
+    /// The sensors the policy needs rendered, besides what the recorders ask for.
+    fn outputs(&self) -> Outputs {
+        Outputs {
+            rgb: false,
+            depth: false,
+            semantic: false,
+        }
+    }
 }
 
 /// Uniform over the four actions.
@@ -79,13 +89,14 @@ impl Policy for OraclePolicy {
 }
 
 /// The agents `--agent` accepts now.
-pub const AGENTS: [&str; 2] = ["random", "oracle"];
+pub const AGENTS: [&str; 3] = ["random", "oracle", "frontier"];
 
 /// Builds an agent by name.
 pub fn by_name(name: &str) -> Option<Box<dyn Policy>> {
     match name {
         "random" => Some(Box::new(RandomPolicy::default())),
         "oracle" => Some(Box::new(OraclePolicy)),
+        "frontier" => Some(Box::new(crate::frontier::FrontierPolicy::default())),
         _ => None,
     }
 }
