@@ -33,6 +33,7 @@ fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> 
         raw_rgb: false,
         depth: false,
         goal_encoder: Some("concept".into()),
+        checkpoint: None,
     }
 }
 

@@ -12,6 +12,7 @@ use std::sync::{Arc, Condvar, Mutex, mpsc};
 use anyhow::{Context, Result, bail};
 use zson_agent::encoder::{self, GoalEncoder, View, similarity};
 use zson_agent::policy::{self, Policy};
+use zson_agent::semnav::SemNavPolicy;
 use zson_record::mcap_writer::McapWriter;
 use zson_record::rrd::RrdWriter;
 use zson_record::schema::{
@@ -80,6 +81,8 @@ pub struct EvalOptions {
     pub depth: bool,
     /// The goal encoder whose embeddings and goal–view similarities are recorded (None: none).
     pub goal_encoder: Option<String>,
+    /// The policy checkpoint (`semnav`).
+    pub checkpoint: Option<PathBuf>,
 }
 
 impl EvalOptions {
@@ -405,7 +408,7 @@ impl Worker<'_> {
                 Goal::Image { .. } => None,
             },
             agent: agent_name,
-            checkpoint: None,
+            checkpoint: opts.checkpoint.as_ref().map(|p| p.display().to_string()),
             goal_encoder: encoder.map(|e| e.name()),
             config: opts.config.name.into(),
             seed: opts.seed,
@@ -595,8 +598,20 @@ pub fn make_encoder(opts: &EvalOptions) -> Result<Option<Box<dyn GoalEncoder>>> 
         .transpose()
 }
 
-/// The agent for a worker, or a clear error naming `--agent`.
-pub fn make_agent(name: &str) -> Result<Box<dyn Policy>> {
+/// The agent for a worker, or a clear error naming `--agent` or `--checkpoint`.
+pub fn make_agent(opts: &EvalOptions) -> Result<Box<dyn Policy>> {
+    let name = opts.agent.as_str();
+    if name == "semnav" {
+        let Some(ckpt) = &opts.checkpoint else {
+            bail!("--agent semnav needs --checkpoint PATH (a zson-train checkpoint)");
+        };
+        let enc_name = opts.goal_encoder.as_deref().unwrap_or("concept");
+        let enc =
+            encoder::by_name(enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?;
+        let p = SemNavPolicy::load(ckpt, enc, false)
+            .with_context(|| format!("--checkpoint {}", ckpt.display()))?;
+        return Ok(Box::new(p));
+    }
     policy::by_name(name).with_context(|| {
         format!(
             "--agent {name}: unknown agent (expected one of {})",
@@ -610,7 +625,7 @@ pub fn run(
     opts: &EvalOptions,
     progress: impl FnMut(usize, usize, &[EpisodeResult]),
 ) -> Result<Vec<EpisodeResult>> {
-    make_agent(&opts.agent)?;
+    make_agent(opts)?;
     let plan = plan(opts)?;
     run_planned(opts, &plan, progress)
 }
@@ -653,7 +668,7 @@ pub fn run_planned(
             let tx = tx.clone();
             let (next, written, room, abort) = (&next, &written, &room, &abort);
             scope.spawn(move || {
-                let mut worker = match make_agent(&opts.agent) {
+                let mut worker = match make_agent(opts) {
                     Ok(agent) => Worker {
                         opts,
                         agent,

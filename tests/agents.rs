@@ -31,3 +31,82 @@ fn frontier_finds_object_goals_and_is_deterministic() {
         std::fs::read(b.join("episodes.parquet")).unwrap()
     );
 }
+
+/// A SemanticNav checkpoint of an untrained network for a goal encoder of `goal_dim`.
+fn checkpoint(path: &std::path::Path, goal_dim: i64) {
+    use zson_agent::semnav::{SemNavConfig, SemNavNet, save_checkpoint};
+    tch::manual_seed(1);
+    let vs = tch::nn::VarStore::new(tch::Device::Cpu);
+    let net = SemNavNet::new(&vs.root(), SemNavConfig::small(goal_dim, "concept")).unwrap();
+    save_checkpoint(path, &net.config, &vs).unwrap();
+}
+
+#[test]
+fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.zsonckpt");
+    checkpoint(&good, 1024);
+    let mcap = dir.path().join("s.mcap");
+    let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
+        .args([
+            "--agent",
+            "semnav",
+            "--config",
+            "A",
+            "--episodes",
+            "2",
+            "--max-steps",
+            "30",
+        ])
+        .arg("--checkpoint")
+        .arg(&good)
+        .arg("--mcap")
+        .arg(&mcap)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let eps = zson_record::mcap_reader::read_episodes(&mcap, Default::default()).unwrap();
+    assert_eq!(eps[0].start.agent, "semnav");
+    assert!(
+        eps[0]
+            .start
+            .checkpoint
+            .as_deref()
+            .unwrap()
+            .ends_with("good.zsonckpt")
+    );
+    // The policy's outputs are recorded every step.
+    let s = &eps[0].steps[1];
+    assert!(s.action_probs.is_some() && s.value.is_some());
+
+    let small = dir.path().join("small.zsonckpt");
+    checkpoint(&small, 16);
+    for (args, needle) in [
+        (vec!["--agent", "semnav"], "--checkpoint".to_string()),
+        (
+            vec!["--agent", "semnav", "--checkpoint", small.to_str().unwrap()],
+            "small.zsonckpt".to_string(),
+        ),
+        (
+            vec!["--agent", "random", "--checkpoint", good.to_str().unwrap()],
+            "only --agent semnav".to_string(),
+        ),
+    ] {
+        let out = dir.path().join("bad");
+        let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
+            .args(&args)
+            .args(["--episodes", "1", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(&needle) && !err.contains("panicked"),
+            "{args:?}: {err}"
+        );
+        assert!(!out.join("episodes.parquet").exists());
+    }
+}

@@ -37,10 +37,15 @@ struct Args {
     #[arg(long, default_value_t = 20)]
     episodes: usize,
 
-    /// Agent: random (uniform over the four actions), oracle (shortest-path follower) or frontier
-    /// (CoW-style zero-shot explorer: depth map, frontiers, goal-encoder localisation).
+    /// Agent: random (uniform over the four actions), oracle (shortest-path follower), frontier
+    /// (CoW-style zero-shot explorer: depth map, frontiers, goal-encoder localisation) or semnav
+    /// (ZSON's SemanticNav network; needs --checkpoint).
     #[arg(long, default_value = "oracle")]
     agent: String,
+
+    /// The semnav policy's checkpoint (a zson-train checkpoint file).
+    #[arg(long, value_name = "PATH")]
+    checkpoint: Option<PathBuf>,
 
     /// Agent configuration: A (1.5 m tall, r 0.1 m, 128×128 RGB) or B (0.88 m, r 0.18 m, 640×480).
     /// Default: B for ObjectNav, A for ImageNav, as in the paper.
@@ -164,9 +169,9 @@ fn options(a: &Args) -> Result<EvalOptions> {
         None if task == TaskKind::ImageNav => AgentConfig::A,
         None => AgentConfig::B,
     };
-    if !AGENTS.contains(&a.agent.as_str()) {
+    if !AGENTS.contains(&a.agent.as_str()) && a.agent != "semnav" {
         bail!(
-            "--agent {}: unknown agent (expected one of {})",
+            "--agent {}: unknown agent (expected one of {}, semnav)",
             a.agent,
             AGENTS.join(", ")
         );
@@ -199,6 +204,17 @@ fn options(a: &Args) -> Result<EvalOptions> {
         bail!("--threads 0: expected at least one thread");
     }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    if let Some(c) = &a.checkpoint {
+        if a.agent != "semnav" {
+            bail!(
+                "--checkpoint {}: only --agent semnav takes a checkpoint",
+                c.display()
+            );
+        }
+        if !c.is_file() {
+            bail!("--checkpoint {}: no such file", c.display());
+        }
+    }
     let goal_encoder = match a.goal_encoder.as_str() {
         "none" => None,
         name if name == "concept" || name.starts_with("clip:") => {
@@ -232,6 +248,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
         raw_rgb: a.raw_rgb,
         depth: a.depth,
         goal_encoder,
+        checkpoint: a.checkpoint.clone(),
         categories,
     })
 }

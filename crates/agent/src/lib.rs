@@ -7,3 +7,4 @@ pub mod device;
 pub mod encoder;
 pub mod frontier;
 pub mod policy;
+pub mod semnav;

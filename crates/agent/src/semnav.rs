@@ -1,0 +1,601 @@
+//! The SemanticNav policy (ZSON's agent) on tch: a visual encoder of the RGB observation, the
+//! normalised goal embedding, a 32-d embedding of the previous action (with a start token), a
+//! 2-layer LSTM, a categorical actor over the four actions and a critic.
+//!
+//! Visual encoders: `small` (a three-layer CNN for CPU training, as in Habitat's baselines) is
+//! here; the paper's ResNet-50 with GroupNorm, ResNet-18 and ZER's ResNet-9 are listed in
+//! [`VisualEncoder`] and refused until they land, so a checkpoint names the one it was trained with.
+//!
+//! Checkpoints are one file: a header (`ZSONCKPT`, format version, the [`SemNavConfig`] as JSON)
+//! followed by the weights in libtorch's format, written in name order so that the same weights
+//! give the same bytes. Loading rebuilds the network from the file's configuration and refuses one
+//! whose goal dimension differs from the goal encoder's.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module, RNN};
+use tch::{Device, Kind, Tensor};
+use zson_sim::motion::Action;
+use zson_sim::render::{Frame, Outputs, Renderer};
+use zson_sim::rng::Rng;
+use zson_sim::task::{Env, Episode, Goal, Observation};
+
+use crate::encoder::{GoalEncoder, View};
+use crate::policy::{Decision, Policy};
+
+/// The visual encoders of the design.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VisualEncoder {
+    /// Three convolutions and a linear layer (CPU training).
+    Small,
+    /// ResNet-9 (ZER).
+    Resnet9,
+    /// ResNet-18.
+    Resnet18,
+    /// ResNet-50 with GroupNorm (the paper's).
+    Resnet50Gn,
+}
+
+/// The network's shape: what a checkpoint records.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SemNavConfig {
+    /// The visual encoder.
+    pub visual: VisualEncoder,
+    /// Input image side (square; observations are resized to it).
+    pub image_size: i64,
+    /// Goal embedding dimension (the goal encoder's).
+    pub goal_dim: i64,
+    /// The goal encoder the policy was trained with ("concept", "clip:…").
+    pub goal_encoder: String,
+    /// Visual feature size.
+    pub visual_dim: i64,
+    /// Previous-action embedding size.
+    pub action_dim: i64,
+    /// LSTM hidden size.
+    pub hidden: i64,
+    /// LSTM layers.
+    pub layers: i64,
+}
+
+impl SemNavConfig {
+    /// The paper's recurrent core with the small CNN, for a goal encoder of `goal_dim`.
+    pub fn small(goal_dim: i64, goal_encoder: &str) -> Self {
+        Self {
+            visual: VisualEncoder::Small,
+            image_size: 128,
+            goal_dim,
+            goal_encoder: goal_encoder.to_string(),
+            visual_dim: 512,
+            action_dim: 32,
+            hidden: 512,
+            layers: 2,
+        }
+    }
+}
+
+/// Errors of the SemanticNav network and its checkpoints.
+#[derive(Debug, thiserror::Error)]
+pub enum SemNavError {
+    /// The checkpoint could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The file is not a checkpoint of this format.
+    #[error("{path}: not a zson SemanticNav checkpoint ({what})")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// The checkpoint does not fit the goal encoder.
+    #[error(
+        "{path}: the policy takes {want}-d goal embeddings ({trained}) but the goal encoder {encoder} gives {got}-d"
+    )]
+    GoalDim {
+        /// The file.
+        path: PathBuf,
+        /// The checkpoint's goal dimension.
+        want: i64,
+        /// The encoder it was trained with.
+        trained: String,
+        /// The encoder in use.
+        encoder: String,
+        /// Its dimension.
+        got: usize,
+    },
+    /// A visual encoder of the design that is not built yet.
+    #[error("visual encoder {0:?} is not available yet (use small)")]
+    Unavailable(VisualEncoder),
+    /// libtorch refused.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+}
+
+/// The network.
+#[derive(Debug)]
+pub struct SemNavNet {
+    /// Its configuration.
+    pub config: SemNavConfig,
+    visual: nn::Sequential,
+    action: nn::Embedding,
+    lstm: nn::LSTM,
+    actor: nn::Linear,
+    critic: nn::Linear,
+}
+
+/// One step's outputs: action logits `[B, 4]`, values `[B]`, and the next recurrent state.
+pub struct StepOut {
+    /// Unnormalised action log-probabilities.
+    pub logits: Tensor,
+    /// Critic values.
+    pub value: Tensor,
+    /// The LSTM state after this step.
+    pub state: nn::LSTMState,
+}
+
+/// The start token of the previous-action embedding (after the four actions).
+pub const START_TOKEN: i64 = 4;
+
+impl SemNavNet {
+    /// Builds the network's variables under `p`.
+    pub fn new(p: &nn::Path, config: SemNavConfig) -> Result<Self, SemNavError> {
+        if config.visual != VisualEncoder::Small {
+            return Err(SemNavError::Unavailable(config.visual));
+        }
+        let conv = |name: &str, i, o, k, stride| {
+            let cfg = nn::ConvConfig {
+                stride,
+                ..Default::default()
+            };
+            nn::conv2d(p / name, i, o, k, cfg)
+        };
+        // 128 → 31 → 14 → 12 with these kernels and strides.
+        let side = ((config.image_size - 8) / 4 + 1 - 4) / 2 + 1 - 2;
+        if side < 1 {
+            return Err(SemNavError::Format {
+                path: PathBuf::new(),
+                what: format!(
+                    "image size {} is too small (at least 36)",
+                    config.image_size
+                ),
+            });
+        }
+        let visual = nn::seq()
+            .add(conv("v1", 3, 32, 8, 4))
+            .add_fn(|x| x.relu())
+            .add(conv("v2", 32, 64, 4, 2))
+            .add_fn(|x| x.relu())
+            .add(conv("v3", 64, 64, 3, 1))
+            .add_fn(|x| x.relu().flatten(1, -1))
+            .add(nn::linear(
+                p / "v4",
+                64 * side * side,
+                config.visual_dim,
+                Default::default(),
+            ))
+            .add_fn(|x| x.relu());
+        let action = nn::embedding(p / "prev_action", 5, config.action_dim, Default::default());
+        let lstm = nn::lstm(
+            p / "lstm",
+            config.visual_dim + config.goal_dim + config.action_dim,
+            config.hidden,
+            nn::RNNConfig {
+                num_layers: config.layers,
+                batch_first: true,
+                ..Default::default()
+            },
+        );
+        let actor = nn::linear(p / "actor", config.hidden, 4, Default::default());
+        let critic = nn::linear(p / "critic", config.hidden, 1, Default::default());
+        Ok(Self {
+            config,
+            visual,
+            action,
+            lstm,
+            actor,
+            critic,
+        })
+    }
+
+    /// A zero recurrent state for `batch` episodes.
+    pub fn zero_state(&self, batch: i64) -> nn::LSTMState {
+        self.lstm.zero_state(batch)
+    }
+
+    /// One step: `rgb` `[B, 3, S, S]` in [0, 1], `goal` `[B, goal_dim]`, `prev_action` `[B]`.
+    pub fn step(
+        &self,
+        rgb: &Tensor,
+        goal: &Tensor,
+        prev_action: &Tensor,
+        state: &nn::LSTMState,
+    ) -> StepOut {
+        let v = self.visual.forward(rgb);
+        let a = self.action.forward(prev_action);
+        let x = Tensor::cat(&[v, goal.shallow_clone(), a], 1);
+        let state = self.lstm.step(&x, state);
+        let h = state.h().get(self.config.layers - 1);
+        StepOut {
+            logits: self.actor.forward(&h),
+            value: self.critic.forward(&h).squeeze_dim(1),
+            state,
+        }
+    }
+}
+
+const MAGIC: &[u8; 8] = b"ZSONCKPT";
+const FORMAT: u32 = 1;
+
+/// Writes `vs` (holding a [`SemNavNet`] of `config`) to one checkpoint file.
+pub fn save_checkpoint(
+    path: &Path,
+    config: &SemNavConfig,
+    vs: &nn::VarStore,
+) -> Result<(), SemNavError> {
+    let io = |source| SemNavError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let json = serde_json::to_vec(config).map_err(|e| SemNavError::Format {
+        path: path.to_path_buf(),
+        what: e.to_string(),
+    })?;
+    let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    let mut weights = Vec::new();
+    Tensor::save_multi_to_stream(&named, &mut weights)?;
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp).map_err(io)?;
+    f.write_all(MAGIC)
+        .and_then(|()| f.write_all(&FORMAT.to_le_bytes()))
+        .and_then(|()| f.write_all(&(json.len() as u64).to_le_bytes()))
+        .and_then(|()| f.write_all(&json))
+        .and_then(|()| f.write_all(&weights))
+        .and_then(|()| f.flush())
+        .map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Reads a checkpoint: its configuration and a var store with the network's weights.
+pub fn load_checkpoint(
+    path: &Path,
+    device: Device,
+) -> Result<(SemNavConfig, nn::VarStore, SemNavNet), SemNavError> {
+    let bad = |what: &str| SemNavError::Format {
+        path: path.to_path_buf(),
+        what: what.to_string(),
+    };
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .map_err(|source| SemNavError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    if bytes.len() < 20 || &bytes[..8] != MAGIC {
+        return Err(bad("no ZSONCKPT header"));
+    }
+    let format = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+    if format != FORMAT {
+        return Err(bad(&format!("format {format}, this build reads {FORMAT}")));
+    }
+    let mut len = [0u8; 8];
+    len.copy_from_slice(&bytes[12..20]);
+    let len = u64::from_le_bytes(len) as usize;
+    let json = bytes
+        .get(20..20 + len)
+        .ok_or_else(|| bad("truncated configuration"))?;
+    let config: SemNavConfig =
+        serde_json::from_slice(json).map_err(|e| bad(&format!("configuration: {e}")))?;
+    let mut vs = nn::VarStore::new(device);
+    let net = SemNavNet::new(&vs.root(), config.clone())?;
+    vs.load_from_stream(std::io::Cursor::new(&bytes[20 + len..]))
+        .map_err(|e| bad(&format!("weights: {e}")))?;
+    Ok((config, vs, net))
+}
+
+/// The observation as the network takes it: `[1, 3, S, S]` in [0, 1].
+pub fn observation_tensor(frame: &Frame, side: i64, device: Device) -> Tensor {
+    let t = Tensor::from_slice(&frame.rgb)
+        .view([frame.height as i64, frame.width as i64, 3])
+        .permute([2, 0, 1])
+        .unsqueeze(0)
+        .to_kind(Kind::Float)
+        / 255.0;
+    let t = if frame.height as i64 != side || frame.width as i64 != side {
+        t.upsample_bilinear2d([side, side], false, None, None)
+    } else {
+        t
+    };
+    t.to_device(device)
+}
+
+/// The SemanticNav agent: a network (from a checkpoint), its goal encoder, and the episode's
+/// recurrent state. Actions are sampled, as in the paper; `argmax` on request.
+pub struct SemNavPolicy {
+    net: SemNavNet,
+    _vs: nn::VarStore,
+    encoder: Box<dyn GoalEncoder>,
+    device: Device,
+    argmax: bool,
+    state: Option<nn::LSTMState>,
+    prev: i64,
+    goal: Option<Tensor>,
+    episode: Option<Episode>,
+    rng: Rng,
+}
+
+impl SemNavPolicy {
+    /// Loads `checkpoint` for `encoder`, refusing a goal-dimension mismatch.
+    pub fn load(
+        checkpoint: &Path,
+        encoder: Box<dyn GoalEncoder>,
+        argmax: bool,
+    ) -> Result<Self, SemNavError> {
+        let device = Device::cuda_if_available();
+        let (config, vs, net) = load_checkpoint(checkpoint, device)?;
+        if config.goal_dim != encoder.dim() as i64 {
+            return Err(SemNavError::GoalDim {
+                path: checkpoint.to_path_buf(),
+                want: config.goal_dim,
+                trained: config.goal_encoder.clone(),
+                encoder: encoder.name(),
+                got: encoder.dim(),
+            });
+        }
+        Ok(Self::from_parts(net, vs, encoder, device, argmax))
+    }
+
+    /// An agent around a network already built.
+    pub fn from_parts(
+        net: SemNavNet,
+        vs: nn::VarStore,
+        encoder: Box<dyn GoalEncoder>,
+        device: Device,
+        argmax: bool,
+    ) -> Self {
+        Self {
+            net,
+            _vs: vs,
+            encoder,
+            device,
+            argmax,
+            state: None,
+            prev: START_TOKEN,
+            goal: None,
+            episode: None,
+            rng: Rng::new(0),
+        }
+    }
+
+    fn goal_embedding(&self, env: &Env) -> Vec<f32> {
+        let Some(ep) = &self.episode else {
+            return vec![0.0; self.net.config.goal_dim as usize];
+        };
+        let e = match &ep.goal {
+            Goal::Object(g) => self.encoder.embed_text(&g.text),
+            Goal::Image { position, heading } => {
+                let mut view = Frame::default();
+                let cam = env.config().camera;
+                Renderer::new().render(
+                    env.geometry(),
+                    &cam,
+                    zson_sim::geom::Vec2::from(*position),
+                    *heading,
+                    Outputs::ALL,
+                    &mut view,
+                );
+                self.encoder.embed_view(View {
+                    frame: &view,
+                    geometry: env.geometry(),
+                })
+            }
+        };
+        e.unwrap_or_else(|_| vec![0.0; self.net.config.goal_dim as usize])
+    }
+}
+
+impl Policy for SemNavPolicy {
+    fn name(&self) -> &str {
+        "semnav"
+    }
+
+    fn outputs(&self) -> Outputs {
+        Outputs {
+            rgb: true,
+            depth: false,
+            semantic: true,
+        }
+    }
+
+    fn reset(&mut self, episode: &Episode, seed: u64) {
+        self.state = Some(self.net.zero_state(1));
+        self.prev = START_TOKEN;
+        self.goal = None;
+        self.episode = Some(episode.clone());
+        self.rng = Rng::new(seed);
+    }
+
+    fn act(&mut self, obs: &Observation, env: &Env) -> Decision {
+        if self.goal.is_none() {
+            let g = self.goal_embedding(env);
+            self.goal = Some(Tensor::from_slice(&g).view([1, -1]).to_device(self.device));
+        }
+        let (Some(goal), Some(state)) = (&self.goal, &self.state) else {
+            return Decision {
+                action: Action::Stop,
+                probs: None,
+                value: None,
+            };
+        };
+        let x = observation_tensor(&obs.frame, self.net.config.image_size, self.device);
+        let prev = Tensor::from_slice(&[self.prev]).to_device(self.device);
+        let out = tch::no_grad(|| self.net.step(&x, goal, &prev, state));
+        let probs_t = out.logits.softmax(-1, Kind::Float).to_device(Device::Cpu);
+        let p: Vec<f32> = Vec::<f32>::try_from(probs_t.flatten(0, -1)).unwrap_or_default();
+        let mut probs = [0.25f32; 4];
+        for (d, s) in probs.iter_mut().zip(&p) {
+            *d = *s;
+        }
+        let id = if self.argmax {
+            (0..4)
+                .max_by(|&a, &b| probs[a].total_cmp(&probs[b]))
+                .unwrap_or(0)
+        } else {
+            // Sampled from the policy with the episode's own generator: deterministic.
+            let u = self.rng.f32();
+            let mut acc = 0.0;
+            let mut pick = 3;
+            for (i, q) in probs.iter().enumerate() {
+                acc += q;
+                if u < acc {
+                    pick = i;
+                    break;
+                }
+            }
+            pick
+        };
+        self.prev = id as i64;
+        self.state = Some(out.state);
+        Decision {
+            action: Action::from_id(id as u8).unwrap_or(Action::Stop),
+            probs: Some(probs),
+            value: Some(out.value.double_value(&[0]) as f32),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::concept::{ConceptEncoder, ConceptParams};
+    use std::sync::Arc;
+    use zson_sim::category::Category;
+    use zson_sim::config::AgentConfig;
+    use zson_sim::episodes::objectnav_episodes;
+    use zson_sim::generator::{SceneGenerator, Split};
+    use zson_sim::geometry::SceneGeometry;
+
+    fn build(goal_dim: i64) -> (nn::VarStore, SemNavNet) {
+        tch::manual_seed(3);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = SemNavNet::new(&vs.root(), SemNavConfig::small(goal_dim, "concept")).unwrap();
+        (vs, net)
+    }
+
+    #[test]
+    fn a_step_gives_logits_values_and_a_new_state_and_gradients_flow() {
+        let (vs, net) = build(16);
+        let x = Tensor::rand([2, 3, 128, 128], (Kind::Float, Device::Cpu));
+        let g = Tensor::rand([2, 16], (Kind::Float, Device::Cpu));
+        let a = Tensor::from_slice(&[START_TOKEN, 1]);
+        let out = net.step(&x, &g, &a, &net.zero_state(2));
+        assert_eq!(out.logits.size(), vec![2, 4]);
+        assert_eq!(out.value.size(), vec![2]);
+        assert_eq!(out.state.h().size(), vec![2, 2, 512]);
+        // Two steps: the recurrent weights act on the first step's (non-zero) state.
+        let out2 = net.step(&x, &g, &a, &out.state);
+        let loss = out2.logits.sum(Kind::Float) + out2.value.sum(Kind::Float);
+        loss.backward();
+        let missing: Vec<String> = vs
+            .variables()
+            .into_iter()
+            .filter(|(_, t)| {
+                !(t.grad().defined() && t.grad().abs().sum(Kind::Float).double_value(&[]) > 0.0)
+            })
+            .map(|(n, _)| n)
+            .collect();
+        assert!(missing.is_empty(), "no gradient for {missing:?}");
+    }
+
+    #[test]
+    fn checkpoints_round_trip_and_refuse_what_does_not_fit() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.zsonckpt");
+        let (vs, net) = build(1024);
+        save_checkpoint(&path, &net.config, &vs).unwrap();
+        let first = std::fs::read(&path).unwrap();
+        save_checkpoint(&path, &net.config, &vs).unwrap();
+        assert_eq!(
+            first,
+            std::fs::read(&path).unwrap(),
+            "the same weights, the same bytes"
+        );
+        let (config, _vs2, net2) = load_checkpoint(&path, Device::Cpu).unwrap();
+        assert_eq!(config, net.config);
+        let x = Tensor::rand([1, 3, 128, 128], (Kind::Float, Device::Cpu));
+        let g = Tensor::rand([1, 1024], (Kind::Float, Device::Cpu));
+        let a = Tensor::from_slice(&[START_TOKEN]);
+        let (o1, o2) = tch::no_grad(|| {
+            (
+                net.step(&x, &g, &a, &net.zero_state(1)),
+                net2.step(&x, &g, &a, &net2.zero_state(1)),
+            )
+        });
+        assert!(o1.logits.allclose(&o2.logits, 1e-6, 1e-6, false));
+        // A goal encoder of another dimension is refused, naming the file and both sizes.
+        let (_vs3, small) = build(16);
+        let p16 = dir.path().join("p16.zsonckpt");
+        save_checkpoint(&p16, &small.config, &_vs3).unwrap();
+        let enc = Box::new(ConceptEncoder::new(ConceptParams::default()));
+        let e = SemNavPolicy::load(&p16, enc, false)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("p16.zsonckpt") && e.contains("16") && e.contains("1024"),
+            "{e}"
+        );
+        // Junk and truncation are refused too.
+        std::fs::write(dir.path().join("junk"), b"hello").unwrap();
+        let e = load_checkpoint(&dir.path().join("junk"), Device::Cpu)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("junk") && e.contains("not a zson"), "{e}");
+        std::fs::write(dir.path().join("cut"), &first[..first.len() / 2]).unwrap();
+        assert!(load_checkpoint(&dir.path().join("cut"), Device::Cpu).is_err());
+    }
+
+    #[test]
+    fn the_policy_acts_with_probabilities_and_is_seeded() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.zsonckpt");
+        let (vs, net) = build(1024);
+        save_checkpoint(&path, &net.config, &vs).unwrap();
+        let geo = Arc::new(
+            SceneGeometry::new(SceneGenerator::new().split_scene(Split::Val, 0).unwrap()).unwrap(),
+        );
+        let mut env = Env::new(geo.clone(), AgentConfig::A, Some(Outputs::ALL));
+        let ep = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 2, 1.0).remove(0);
+        let run = |env: &mut Env| {
+            let enc = Box::new(ConceptEncoder::new(ConceptParams::default()));
+            let mut p = SemNavPolicy::load(&path, enc, false).unwrap();
+            p.reset(&ep, 5);
+            let mut obs = env.reset(&ep).unwrap();
+            let mut actions = Vec::new();
+            for _ in 0..20 {
+                let d = p.act(&obs, env);
+                let probs = d.probs.unwrap();
+                assert!((probs.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+                assert!(d.value.is_some());
+                actions.push(d.action);
+                let r = env.step(d.action).unwrap();
+                obs = r.observation;
+                if r.done {
+                    break;
+                }
+            }
+            actions
+        };
+        assert_eq!(run(&mut env), run(&mut env));
+    }
+}
