@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, mpsc};
 
 use anyhow::{Context, Result, bail};
@@ -33,6 +33,9 @@ use zson_sim::rng::seed_for;
 use zson_sim::task::{Env, Episode, Goal, Observation, StepInfo};
 
 use crate::resume;
+
+/// Consecutive episodes of one house a worker claims at once.
+const HOUSE_BLOCK: usize = 4;
 
 /// The application id of every recording zson-eval writes.
 pub const APPLICATION_ID: &str = "zson_eval";
@@ -656,7 +659,7 @@ pub fn run_planned(
     }
     let threads = opts.threads.clamp(1, (total - first).max(1));
     let window = 4 * threads;
-    let next = AtomicUsize::new(first);
+    let next = Mutex::new(first);
     let written = Mutex::new(first);
     let room = Condvar::new();
     let abort = AtomicBool::new(false);
@@ -681,24 +684,43 @@ pub fn run_planned(
                     }
                 };
                 loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    if i >= plan.len() || abort.load(Ordering::SeqCst) {
+                    // Claim the next few episodes of one house, so that two workers do not
+                    // both build the same house for one short episode each.
+                    let block = {
+                        let mut n = next.lock().unwrap_or_else(|e| e.into_inner());
+                        let i = *n;
+                        let mut j = (i + 1).min(plan.len());
+                        while j < plan.len()
+                            && j - i < HOUSE_BLOCK
+                            && plan[j].episode.scene_id == plan[i].episode.scene_id
+                        {
+                            j += 1;
+                        }
+                        *n = j;
+                        i..j
+                    };
+                    if block.is_empty() || abort.load(Ordering::SeqCst) {
                         return;
                     }
-                    // Wait until the writer is within the window of this episode.
-                    let mut w = written.lock().unwrap_or_else(|e| e.into_inner());
-                    while i >= *w + window && !abort.load(Ordering::SeqCst) {
-                        w = room.wait(w).unwrap_or_else(|e| e.into_inner());
-                    }
-                    drop(w);
-                    let r = worker.run(&plan[i]).with_context(|| {
-                        format!(
-                            "episode {} of {}",
-                            plan[i].episode.episode_id, plan[i].episode.scene_id
-                        )
-                    });
-                    if tx.send((i, r)).is_err() {
-                        return;
+                    for i in block {
+                        // Wait until the writer is within the window of this episode.
+                        let mut w = written.lock().unwrap_or_else(|e| e.into_inner());
+                        while i >= *w + window && !abort.load(Ordering::SeqCst) {
+                            w = room.wait(w).unwrap_or_else(|e| e.into_inner());
+                        }
+                        drop(w);
+                        if abort.load(Ordering::SeqCst) {
+                            return;
+                        }
+                        let r = worker.run(&plan[i]).with_context(|| {
+                            format!(
+                                "episode {} of {}",
+                                plan[i].episode.episode_id, plan[i].episode.scene_id
+                            )
+                        });
+                        if tx.send((i, r)).is_err() {
+                            return;
+                        }
                     }
                 }
             });
