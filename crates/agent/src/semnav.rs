@@ -2,9 +2,9 @@
 //! normalised goal embedding, a 32-d embedding of the previous action (with a start token), a
 //! 2-layer LSTM, a categorical actor over the four actions and a critic.
 //!
-//! Visual encoders: `small` (a three-layer CNN for CPU training, as in Habitat's baselines) is
-//! here; the paper's ResNet-50 with GroupNorm, ResNet-18 and ZER's ResNet-9 are listed in
-//! [`VisualEncoder`] and refused until they land, so a checkpoint names the one it was trained with.
+//! Visual encoders ([`VisualEncoder`], named in every checkpoint): `small` (three convolutions
+//! and a linear layer, for CPU training), and GroupNorm ResNets with Habitat's half-width base of
+//! 32 planes: ResNet-9 (ZER's: one basic block a stage), ResNet-18 and ResNet-50 (the paper's).
 //!
 //! Checkpoints are one file: a header (`ZSONCKPT`, format version, the [`SemNavConfig`] as JSON)
 //! followed by the weights in libtorch's format, written in name order so that the same weights
@@ -111,9 +111,6 @@ pub enum SemNavError {
         /// Its dimension.
         got: usize,
     },
-    /// A visual encoder of the design that is not built yet.
-    #[error("visual encoder {0:?} is not available yet (use small)")]
-    Unavailable(VisualEncoder),
     /// libtorch refused.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
@@ -129,6 +126,149 @@ pub struct SemNavNet {
     lstm: nn::LSTM,
     actor: nn::Linear,
     critic: nn::Linear,
+}
+
+/// The small CNN: three convolutions and a linear layer.
+fn small_cnn(p: &nn::Path, config: &SemNavConfig) -> Result<nn::Sequential, SemNavError> {
+    let layer = |name: &str, i, o, k, stride| {
+        let cfg = nn::ConvConfig {
+            stride,
+            ..Default::default()
+        };
+        nn::conv2d(p / name, i, o, k, cfg)
+    };
+    // 128 → 31 → 14 → 12 with these kernels and strides.
+    let side = ((config.image_size - 8) / 4 + 1 - 4) / 2 + 1 - 2;
+    if side < 1 {
+        return Err(SemNavError::Format {
+            path: PathBuf::new(),
+            what: format!(
+                "image size {} is too small (at least 36)",
+                config.image_size
+            ),
+        });
+    }
+    Ok(nn::seq()
+        .add(layer("v1", 3, 32, 8, 4))
+        .add_fn(|x| x.relu())
+        .add(layer("v2", 32, 64, 4, 2))
+        .add_fn(|x| x.relu())
+        .add(layer("v3", 64, 64, 3, 1))
+        .add_fn(|x| x.relu().flatten(1, -1))
+        .add(nn::linear(
+            p / "v4",
+            64 * side * side,
+            config.visual_dim,
+            Default::default(),
+        ))
+        .add_fn(|x| x.relu()))
+}
+
+/// ResNet building blocks.
+#[derive(Clone, Copy)]
+enum Block {
+    /// Two 3×3 convolutions (ResNet-9, -18).
+    Basic,
+    /// 1×1, 3×3, 1×1 with 4× expansion (ResNet-50).
+    Bottleneck,
+}
+
+/// Channels of the first stage (Habitat's ResNets for navigation use 32, half the usual).
+const BASE_PLANES: i64 = 32;
+/// GroupNorm groups (Habitat's: base planes / 2).
+const GROUPS: i64 = BASE_PLANES / 2;
+
+fn conv(p: nn::Path, i: i64, o: i64, k: i64, stride: i64) -> nn::Conv2D {
+    let cfg = nn::ConvConfig {
+        stride,
+        padding: k / 2,
+        bias: false,
+        ..Default::default()
+    };
+    nn::conv2d(p, i, o, k, cfg)
+}
+
+fn gn(p: nn::Path, c: i64) -> nn::GroupNorm {
+    nn::group_norm(p, GROUPS, c, Default::default())
+}
+
+/// One residual block from `cin` channels; returns the block and its output channels.
+fn block(
+    p: &nn::Path,
+    kind: Block,
+    cin: i64,
+    planes: i64,
+    stride: i64,
+) -> (nn::Func<'static>, i64) {
+    let cout = match kind {
+        Block::Basic => planes,
+        Block::Bottleneck => planes * 4,
+    };
+    let down = (stride != 1 || cin != cout).then(|| {
+        (
+            conv(p / "down", cin, cout, 1, stride),
+            gn(p / "down_gn", cout),
+        )
+    });
+    let layers: Vec<(nn::Conv2D, nn::GroupNorm)> = match kind {
+        Block::Basic => vec![
+            (conv(p / "c1", cin, planes, 3, stride), gn(p / "g1", planes)),
+            (conv(p / "c2", planes, planes, 3, 1), gn(p / "g2", planes)),
+        ],
+        Block::Bottleneck => vec![
+            (conv(p / "c1", cin, planes, 1, 1), gn(p / "g1", planes)),
+            (
+                conv(p / "c2", planes, planes, 3, stride),
+                gn(p / "g2", planes),
+            ),
+            (conv(p / "c3", planes, cout, 1, 1), gn(p / "g3", cout)),
+        ],
+    };
+    let f = nn::func(move |x| {
+        let last = layers.len() - 1;
+        let mut y = x.shallow_clone();
+        for (i, (c, g)) in layers.iter().enumerate() {
+            y = y.apply(c).apply(g);
+            if i < last {
+                y = y.relu();
+            }
+        }
+        let skip = match &down {
+            Some((c, g)) => x.apply(c).apply(g),
+            None => x.shallow_clone(),
+        };
+        (y + skip).relu()
+    });
+    (f, cout)
+}
+
+/// A GroupNorm ResNet: a 7×7 stem and max-pool, four stages, global average pooling and a
+/// linear layer to the visual feature size.
+fn resnet(p: &nn::Path, kind: Block, depths: &[usize; 4], config: &SemNavConfig) -> nn::Sequential {
+    let stem = conv(p / "stem", 3, BASE_PLANES, 7, 2);
+    let stem_gn = gn(p / "stem_gn", BASE_PLANES);
+    let mut seq = nn::seq()
+        .add(stem)
+        .add(stem_gn)
+        .add_fn(|x| x.relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false));
+    let mut cin = BASE_PLANES;
+    for (stage, &n) in depths.iter().enumerate() {
+        let planes = BASE_PLANES << stage;
+        for b in 0..n {
+            let stride = if stage > 0 && b == 0 { 2 } else { 1 };
+            let (f, cout) = block(&(p / format!("s{stage}b{b}")), kind, cin, planes, stride);
+            seq = seq.add(f);
+            cin = cout;
+        }
+    }
+    seq.add_fn(|x| x.adaptive_avg_pool2d([1, 1]).flatten(1, -1))
+        .add(nn::linear(
+            p / "fc",
+            cin,
+            config.visual_dim,
+            Default::default(),
+        ))
+        .add_fn(|x| x.relu())
 }
 
 /// One step's outputs: action logits `[B, 4]`, values `[B]`, and the next recurrent state.
@@ -147,41 +287,16 @@ pub const START_TOKEN: i64 = 4;
 impl SemNavNet {
     /// Builds the network's variables under `p`.
     pub fn new(p: &nn::Path, config: SemNavConfig) -> Result<Self, SemNavError> {
-        if config.visual != VisualEncoder::Small {
-            return Err(SemNavError::Unavailable(config.visual));
-        }
-        let conv = |name: &str, i, o, k, stride| {
-            let cfg = nn::ConvConfig {
-                stride,
-                ..Default::default()
-            };
-            nn::conv2d(p / name, i, o, k, cfg)
+        let visual = match config.visual {
+            VisualEncoder::Small => small_cnn(p, &config)?,
+            VisualEncoder::Resnet9 => resnet(&(p / "resnet"), Block::Basic, &[1, 1, 1, 1], &config),
+            VisualEncoder::Resnet18 => {
+                resnet(&(p / "resnet"), Block::Basic, &[2, 2, 2, 2], &config)
+            }
+            VisualEncoder::Resnet50Gn => {
+                resnet(&(p / "resnet"), Block::Bottleneck, &[3, 4, 6, 3], &config)
+            }
         };
-        // 128 → 31 → 14 → 12 with these kernels and strides.
-        let side = ((config.image_size - 8) / 4 + 1 - 4) / 2 + 1 - 2;
-        if side < 1 {
-            return Err(SemNavError::Format {
-                path: PathBuf::new(),
-                what: format!(
-                    "image size {} is too small (at least 36)",
-                    config.image_size
-                ),
-            });
-        }
-        let visual = nn::seq()
-            .add(conv("v1", 3, 32, 8, 4))
-            .add_fn(|x| x.relu())
-            .add(conv("v2", 32, 64, 4, 2))
-            .add_fn(|x| x.relu())
-            .add(conv("v3", 64, 64, 3, 1))
-            .add_fn(|x| x.relu().flatten(1, -1))
-            .add(nn::linear(
-                p / "v4",
-                64 * side * side,
-                config.visual_dim,
-                Default::default(),
-            ))
-            .add_fn(|x| x.relu());
         let action = nn::embedding(p / "prev_action", 5, config.action_dim, Default::default());
         let lstm = nn::lstm(
             p / "lstm",
@@ -514,6 +629,38 @@ mod tests {
             .map(|(n, _)| n)
             .collect();
         assert!(missing.is_empty(), "no gradient for {missing:?}");
+    }
+
+    #[test]
+    fn every_visual_encoder_builds_steps_and_trains() {
+        for visual in [
+            VisualEncoder::Resnet9,
+            VisualEncoder::Resnet18,
+            VisualEncoder::Resnet50Gn,
+        ] {
+            let vs = nn::VarStore::new(Device::Cpu);
+            let config = SemNavConfig {
+                visual,
+                ..SemNavConfig::small(8, "concept")
+            };
+            let net = SemNavNet::new(&vs.root(), config).unwrap();
+            let x = Tensor::rand([1, 3, 128, 128], (Kind::Float, Device::Cpu));
+            let g = Tensor::rand([1, 8], (Kind::Float, Device::Cpu));
+            let a = Tensor::from_slice(&[START_TOKEN]);
+            let out = net.step(&x, &g, &a, &net.zero_state(1));
+            assert_eq!(out.logits.size(), vec![1, 4], "{visual:?}");
+            out.value.sum(Kind::Float).backward();
+            let stem = vs
+                .variables()
+                .into_iter()
+                .find(|(n, _)| n.ends_with("stem.weight"))
+                .map(|(_, t)| t)
+                .unwrap();
+            assert!(
+                stem.grad().abs().sum(Kind::Float).double_value(&[]) > 0.0,
+                "{visual:?}: the stem learns"
+            );
+        }
     }
 
     #[test]
