@@ -6,5 +6,6 @@ pub mod concept;
 pub mod device;
 pub mod encoder;
 pub mod frontier;
+pub mod goal_cache;
 pub mod policy;
 pub mod semnav;

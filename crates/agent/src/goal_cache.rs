@@ -1,0 +1,290 @@
+//! The goal-embedding cache, as ZSON keeps one: the goal encoder's embedding of every ImageNav
+//! episode's goal image at its four headings (the goal heading and 90°, 180°, 270° from it, the
+//! paper's augmentation), computed once and read by training.
+//!
+//! One file: `ZSONGOAL`, a format version, a JSON header (encoder, dimension, headings, episode
+//! keys in order), then the embeddings as little-endian `f32`, episode by episode, heading by
+//! heading. The same episodes and encoder give the same bytes.
+
+use std::collections::HashMap;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+use zson_sim::config::AgentConfig;
+use zson_sim::generator::SceneGenerator;
+use zson_sim::geom::Vec2;
+use zson_sim::geometry::SceneGeometry;
+use zson_sim::render::{Outputs, goal_views};
+use zson_sim::task::{Episode, Goal};
+
+use crate::encoder::{EncoderError, GoalEncoder, View};
+
+/// Headings per goal.
+pub const HEADINGS: usize = 4;
+
+/// Errors of building, writing or reading a cache.
+#[derive(Debug, thiserror::Error)]
+pub enum GoalCacheError {
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The file is not a goal cache of this format.
+    #[error("{path}: not a zson goal-embedding cache ({what})")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// An episode's house could not be rebuilt.
+    #[error("episode {episode}: unknown or invalid scene {scene}")]
+    Scene {
+        /// The episode.
+        episode: String,
+        /// Its scene id.
+        scene: String,
+    },
+    /// The encoder failed.
+    #[error(transparent)]
+    Encoder(#[from] EncoderError),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Header {
+    encoder: String,
+    dim: usize,
+    headings: usize,
+    keys: Vec<(String, String)>,
+}
+
+/// Image-goal embeddings by episode key `(scene_id, episode_id)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalCache {
+    header: Header,
+    data: Vec<f32>,
+    index: HashMap<(String, String), usize>,
+}
+
+impl GoalCache {
+    /// Embeds the goal views of every ImageNav episode of `episodes` (others are skipped), at
+    /// configuration `config`'s camera.
+    pub fn build(
+        episodes: &[Episode],
+        encoder: &dyn GoalEncoder,
+        config: &AgentConfig,
+    ) -> Result<Self, GoalCacheError> {
+        let generator = SceneGenerator::new();
+        let mut geo: Option<Arc<SceneGeometry>> = None;
+        let mut keys = Vec::new();
+        let mut data = Vec::new();
+        for ep in episodes {
+            let Goal::Image { position, heading } = &ep.goal else {
+                continue;
+            };
+            if geo.as_ref().map(|g| g.scene.id.as_str()) != Some(ep.scene_id.as_str()) {
+                let scene = generator
+                    .from_scene_id(&ep.scene_id)
+                    .and_then(Result::ok)
+                    .and_then(|s| SceneGeometry::new(s).ok())
+                    .ok_or_else(|| GoalCacheError::Scene {
+                        episode: ep.episode_id.clone(),
+                        scene: ep.scene_id.clone(),
+                    })?;
+                geo = Some(Arc::new(scene));
+            }
+            let Some(g) = &geo else { continue };
+            let views = goal_views(
+                g,
+                &config.camera,
+                Vec2::from(*position),
+                *heading,
+                Outputs::ALL,
+            );
+            for v in &views {
+                data.extend(encoder.embed_view(View {
+                    frame: v,
+                    geometry: g,
+                })?);
+            }
+            keys.push((ep.scene_id.clone(), ep.episode_id.clone()));
+        }
+        Ok(Self::from_parts(
+            Header {
+                encoder: encoder.name(),
+                dim: encoder.dim(),
+                headings: HEADINGS,
+                keys,
+            },
+            data,
+        ))
+    }
+
+    fn from_parts(header: Header, data: Vec<f32>) -> Self {
+        let index = header
+            .keys
+            .iter()
+            .enumerate()
+            .map(|(i, k)| (k.clone(), i))
+            .collect();
+        Self {
+            header,
+            data,
+            index,
+        }
+    }
+
+    /// The encoder the embeddings came from.
+    pub fn encoder(&self) -> &str {
+        &self.header.encoder
+    }
+
+    /// Embedding dimension.
+    pub fn dim(&self) -> usize {
+        self.header.dim
+    }
+
+    /// Number of episodes.
+    pub fn len(&self) -> usize {
+        self.header.keys.len()
+    }
+
+    /// Whether the cache holds no episode.
+    pub fn is_empty(&self) -> bool {
+        self.header.keys.is_empty()
+    }
+
+    /// The embedding of episode (`scene_id`, `episode_id`) at heading `k` (0: the goal heading).
+    pub fn get(&self, scene_id: &str, episode_id: &str, k: usize) -> Option<&[f32]> {
+        let i = *self
+            .index
+            .get(&(scene_id.to_string(), episode_id.to_string()))?;
+        if k >= self.header.headings {
+            return None;
+        }
+        let d = self.header.dim;
+        let at = (i * self.header.headings + k) * d;
+        self.data.get(at..at + d)
+    }
+
+    /// Writes the cache to `path` (a temporary file, then renamed).
+    pub fn save(&self, path: &Path) -> Result<(), GoalCacheError> {
+        let io = |source| GoalCacheError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let json = serde_json::to_vec(&self.header).map_err(|e| GoalCacheError::Format {
+            path: path.to_path_buf(),
+            what: e.to_string(),
+        })?;
+        let tmp = path.with_extension("tmp");
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io)?);
+        f.write_all(MAGIC).map_err(io)?;
+        f.write_all(&FORMAT.to_le_bytes()).map_err(io)?;
+        f.write_all(&(json.len() as u64).to_le_bytes())
+            .map_err(io)?;
+        f.write_all(&json).map_err(io)?;
+        for x in &self.data {
+            f.write_all(&x.to_le_bytes()).map_err(io)?;
+        }
+        f.flush().map_err(io)?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    /// Reads a cache written by [`GoalCache::save`].
+    pub fn load(path: &Path) -> Result<Self, GoalCacheError> {
+        let bad = |what: String| GoalCacheError::Format {
+            path: path.to_path_buf(),
+            what,
+        };
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|mut f| f.read_to_end(&mut bytes))
+            .map_err(|source| GoalCacheError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        if bytes.len() < 20 || &bytes[..8] != MAGIC {
+            return Err(bad("no ZSONGOAL header".into()));
+        }
+        let format = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+        if format != FORMAT {
+            return Err(bad(format!("format {format}, this build reads {FORMAT}")));
+        }
+        let mut len = [0u8; 8];
+        len.copy_from_slice(&bytes[12..20]);
+        let len = u64::from_le_bytes(len) as usize;
+        let json = bytes
+            .get(20..20 + len)
+            .ok_or_else(|| bad("truncated header".into()))?;
+        let header: Header =
+            serde_json::from_slice(json).map_err(|e| bad(format!("header: {e}")))?;
+        let body = &bytes[20 + len..];
+        let want = header.keys.len() * header.headings * header.dim * 4;
+        if body.len() != want {
+            return Err(bad(format!(
+                "{} bytes of embeddings, expected {want} for {} episodes",
+                body.len(),
+                header.keys.len()
+            )));
+        }
+        let data = body
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        Ok(Self::from_parts(header, data))
+    }
+}
+
+const MAGIC: &[u8; 8] = b"ZSONGOAL";
+const FORMAT: u32 = 1;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::concept::{ConceptEncoder, ConceptParams};
+    use crate::encoder::similarity;
+    use zson_sim::episodes::imagenav_episodes;
+    use zson_sim::generator::Split;
+    use zson_sim::nav::NavGrid;
+
+    #[test]
+    fn embeddings_of_four_headings_round_trip_and_are_deterministic() {
+        let cfg = AgentConfig::A;
+        let geo = SceneGeometry::new(SceneGenerator::new().split_scene(Split::Train, 3).unwrap())
+            .unwrap();
+        let nav = NavGrid::new(&geo, cfg.radius, cfg.height);
+        let eps = imagenav_episodes(&geo, &nav, 3, 7, 1.5, 10.0);
+        let enc = ConceptEncoder::new(ConceptParams::default());
+        let cache = GoalCache::build(&eps, &enc, &cfg).unwrap();
+        assert_eq!(cache.len(), eps.len());
+        assert_eq!(cache.dim(), 1024);
+        let e0 = cache.get(&eps[0].scene_id, &eps[0].episode_id, 0).unwrap();
+        assert!((similarity(e0, e0) - 1.0).abs() < 1e-4);
+        let e2 = cache.get(&eps[0].scene_id, &eps[0].episode_id, 2).unwrap();
+        assert_ne!(e0, e2, "a view the other way embeds differently");
+        assert!(cache.get(&eps[0].scene_id, &eps[0].episode_id, 4).is_none());
+        assert!(cache.get("synth/train/3", "nope", 0).is_none());
+
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.goals"), dir.path().join("b.goals"));
+        cache.save(&a).unwrap();
+        GoalCache::build(&eps, &enc, &cfg)
+            .unwrap()
+            .save(&b)
+            .unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert_eq!(GoalCache::load(&a).unwrap(), cache);
+        let bytes = std::fs::read(&a).unwrap();
+        std::fs::write(&b, &bytes[..bytes.len() - 8]).unwrap();
+        let e = GoalCache::load(&b).unwrap_err().to_string();
+        assert!(e.contains("b.goals") && e.contains("expected"), "{e}");
+    }
+}
