@@ -211,22 +211,9 @@ impl GoalCache {
                 path: path.to_path_buf(),
                 source,
             })?;
-        if bytes.len() < 20 || &bytes[..8] != MAGIC {
-            return Err(bad("no ZSONGOAL header".into()));
-        }
-        let format = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-        if format != FORMAT {
-            return Err(bad(format!("format {format}, this build reads {FORMAT}")));
-        }
-        let mut len = [0u8; 8];
-        len.copy_from_slice(&bytes[12..20]);
-        let len = u64::from_le_bytes(len) as usize;
-        let json = bytes
-            .get(20..20 + len)
-            .ok_or_else(|| bad("truncated header".into()))?;
+        let (json, body) = crate::framed::split(&bytes, MAGIC, FORMAT).map_err(bad)?;
         let header: Header =
             serde_json::from_slice(json).map_err(|e| bad(format!("header: {e}")))?;
-        let body = &bytes[20 + len..];
         let want = header.keys.len() * header.headings * header.dim * 4;
         if body.len() != want {
             return Err(bad(format!(

@@ -5,6 +5,7 @@ pub mod clip;
 pub mod concept;
 pub mod device;
 pub mod encoder;
+pub mod framed;
 pub mod frontier;
 pub mod goal_cache;
 pub mod policy;

@@ -369,10 +369,7 @@ pub fn save_checkpoint(
     Tensor::save_multi_to_stream(&named, &mut weights)?;
     let tmp = path.with_extension("tmp");
     let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(MAGIC)
-        .and_then(|()| f.write_all(&FORMAT.to_le_bytes()))
-        .and_then(|()| f.write_all(&(json.len() as u64).to_le_bytes()))
-        .and_then(|()| f.write_all(&json))
+    f.write_all(&crate::framed::header(MAGIC, FORMAT, &json))
         .and_then(|()| f.write_all(&weights))
         .and_then(|()| f.flush())
         .map_err(io)?;
@@ -395,24 +392,12 @@ pub fn load_checkpoint(
             path: path.to_path_buf(),
             source,
         })?;
-    if bytes.len() < 20 || &bytes[..8] != MAGIC {
-        return Err(bad("no ZSONCKPT header"));
-    }
-    let format = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-    if format != FORMAT {
-        return Err(bad(&format!("format {format}, this build reads {FORMAT}")));
-    }
-    let mut len = [0u8; 8];
-    len.copy_from_slice(&bytes[12..20]);
-    let len = u64::from_le_bytes(len) as usize;
-    let json = bytes
-        .get(20..20 + len)
-        .ok_or_else(|| bad("truncated configuration"))?;
+    let (json, weights) = crate::framed::split(&bytes, MAGIC, FORMAT).map_err(|e| bad(&e))?;
     let config: SemNavConfig =
         serde_json::from_slice(json).map_err(|e| bad(&format!("configuration: {e}")))?;
     let mut vs = nn::VarStore::new(device);
     let net = SemNavNet::new(&vs.root(), config.clone())?;
-    vs.load_from_stream(std::io::Cursor::new(&bytes[20 + len..]))
+    vs.load_from_stream(std::io::Cursor::new(weights))
         .map_err(|e| bad(&format!("weights: {e}")))?;
     Ok((config, vs, net))
 }

@@ -1,0 +1,63 @@
+//! zson's one-file formats (checkpoints, goal caches): an 8-byte magic, a `u32` format version,
+//! a `u64` length and that many bytes of JSON header, then the body. One definition for both.
+
+/// Splits a file's bytes into its JSON header and body, checking the magic and the version.
+pub fn split<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    format: u32,
+) -> Result<(&'a [u8], &'a [u8]), String> {
+    let name = String::from_utf8_lossy(magic);
+    if bytes.len() < 20 || &bytes[..8] != magic {
+        return Err(format!("no {name} header"));
+    }
+    let found = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+    if found != format {
+        return Err(format!("format {found}, this build reads {format}"));
+    }
+    let mut len = [0u8; 8];
+    len.copy_from_slice(&bytes[12..20]);
+    let len =
+        usize::try_from(u64::from_le_bytes(len)).map_err(|_| "header too long".to_string())?;
+    let end = 20usize.checked_add(len).ok_or("header too long")?;
+    let json = bytes.get(20..end).ok_or("truncated header")?;
+    Ok((json, &bytes[end..]))
+}
+
+/// The header part of a file: magic, version, JSON length and JSON.
+pub fn header(magic: &[u8; 8], format: u32, json: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(20 + json.len());
+    out.extend_from_slice(magic);
+    out.extend_from_slice(&format.to_le_bytes());
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(json);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_and_split_agree_and_refuse_other_files() {
+        let mut file = header(b"ZSONTEST", 3, br#"{"a":1}"#);
+        file.extend_from_slice(b"body");
+        let (json, body) = split(&file, b"ZSONTEST", 3).unwrap();
+        assert_eq!((json, body), (&br#"{"a":1}"#[..], &b"body"[..]));
+        assert!(
+            split(&file, b"ZSONTEST", 4)
+                .unwrap_err()
+                .contains("format 3")
+        );
+        assert!(
+            split(&file, b"OTHERMAG", 3)
+                .unwrap_err()
+                .contains("no OTHERMAG")
+        );
+        assert!(
+            split(&file[..22], b"ZSONTEST", 3)
+                .unwrap_err()
+                .contains("truncated")
+        );
+    }
+}
