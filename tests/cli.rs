@@ -226,3 +226,84 @@ fn gen_writes_a_dataset_that_eval_runs_and_a_scene_with_pictures() {
     let o = run(GEN, &["scene", "--split", "val", "--index", "20"]);
     assert!(!o.status.success() && text(&o).contains("--index 20"));
 }
+
+#[test]
+fn analyze_summarises_an_eval_run_with_intervals() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let mcap = dir.path().join("r.mcap");
+    let o = run(
+        EVAL,
+        &[
+            "--episodes",
+            "4",
+            "--agent",
+            "frontier",
+            "--out",
+            out,
+            "--mcap",
+            mcap.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let table = dir.path().join("episodes.parquet");
+    let analyze = env!("CARGO_BIN_EXE_zson-analyze");
+    let o = run(
+        analyze,
+        &["summary", table.to_str().unwrap(), "--format", "json"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let got: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    let (a, b) = (
+        got["overall"]["success"]["mean"].as_f64().unwrap(),
+        summary["overall"]["success"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() < 1e-6, "analyze {a} vs eval {b}");
+    let e = &got["overall"]["spl"];
+    assert!(e["lo"].as_f64().unwrap() <= e["mean"].as_f64().unwrap());
+    // The MCAP gives the same episodes; a parquet and an MCAP together are two runs.
+    let o = run(
+        analyze,
+        &[
+            "summary",
+            table.to_str().unwrap(),
+            mcap.to_str().unwrap(),
+            "--by",
+            "run",
+            "--format",
+            "csv",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let csv = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        csv.contains(",success,4,") && csv.contains("r,success,4,"),
+        "{csv}"
+    );
+    // Bad input names the flag or the file.
+    for (args, needle) in [
+        (
+            vec!["summary", "/nonexistent/e.parquet"],
+            "/nonexistent/e.parquet",
+        ),
+        (
+            vec!["summary", table.to_str().unwrap(), "--by", "colour"],
+            "--by colour",
+        ),
+        (
+            vec!["summary", table.to_str().unwrap(), "--format", "xml"],
+            "--format xml",
+        ),
+    ] {
+        let o = run(analyze, &args);
+        assert!(!o.status.success());
+        assert!(
+            text(&o).contains(needle) && !text(&o).contains("panicked"),
+            "{args:?}: {}",
+            text(&o)
+        );
+    }
+}

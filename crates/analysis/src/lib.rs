@@ -1,5 +1,9 @@
-//! zson-analysis: polars over zson's recordings — metrics with intervals, the failure taxonomy,
-//! CLIP diagnostics, plots and triage reports.
+//! zson-analysis: polars over zson's recordings — metrics with intervals (and, to come, the
+//! failure taxonomy, CLIP diagnostics, plots and triage reports).
 //!
-//! The crate is laid down with the workspace so that its dependencies (polars, plotters) build once
-//! with everything else; its modules arrive with `zson-analyze`.
+//! It reads files only (`episodes.parquet`, `.mcap`), never simulator state, so it works on any
+//! recording in zson's schema.
+
+pub mod load;
+pub mod stats;
+pub mod summary;

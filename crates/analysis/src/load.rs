@@ -1,0 +1,65 @@
+//! Loading runs: any number of `episodes.parquet` and `.mcap` files into one polars table of
+//! episodes, each row tagged with its run.
+
+use std::path::{Path, PathBuf};
+
+use polars::prelude::*;
+use zson_record::mcap_reader::{ReadOptions, read_episodes};
+use zson_record::table::{self, EpisodeRow};
+
+/// Errors of loading.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    /// A file zson-analyze does not read.
+    #[error("{0}: expected an episodes.parquet table or an .mcap recording")]
+    Kind(PathBuf),
+    /// The table could not be read.
+    #[error(transparent)]
+    Table(#[from] table::TableError),
+    /// The recording could not be read.
+    #[error(transparent)]
+    Mcap(#[from] zson_record::mcap_writer::McapError),
+    /// Polars refused.
+    #[error("polars: {0}")]
+    Polars(#[from] PolarsError),
+}
+
+/// The episodes of one file, with the run label: `label`, else the file's folder and name.
+pub fn load_file(path: &Path, label: Option<&str>) -> Result<(String, Vec<EpisodeRow>), LoadError> {
+    let run = label.map(str::to_string).unwrap_or_else(|| {
+        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("run");
+        match path
+            .parent()
+            .and_then(|p| p.file_name())
+            .and_then(|s| s.to_str())
+        {
+            Some(dir) if stem == "episodes" => dir.to_string(),
+            _ => stem.to_string(),
+        }
+    });
+    let rows = match path.extension().and_then(|e| e.to_str()) {
+        Some("parquet") => table::read_table(path)?,
+        Some("mcap") => read_episodes(path, ReadOptions::default())?
+            .iter()
+            .enumerate()
+            .map(|(i, e)| EpisodeRow::of(e, i as u64))
+            .collect(),
+        _ => return Err(LoadError::Kind(path.to_path_buf())),
+    };
+    Ok((run, rows))
+}
+
+/// All files as one table: zson-record's episode columns plus `run`.
+pub fn episodes(files: &[(String, Vec<EpisodeRow>)]) -> Result<DataFrame, LoadError> {
+    let mut frames = Vec::new();
+    for (run, rows) in files {
+        let mut df = table::to_frame(rows)?;
+        let n = df.height();
+        df.with_column(Column::new("run".into(), vec![run.as_str(); n]))?;
+        frames.push(df.lazy());
+    }
+    if frames.is_empty() {
+        return Ok(table::to_frame(&[])?);
+    }
+    Ok(concat(frames, UnionArgs::default())?.collect()?)
+}

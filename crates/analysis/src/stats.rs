@@ -1,0 +1,92 @@
+//! Means with seeded 95% bootstrap intervals.
+
+use serde::Serialize;
+
+/// A mean and its bootstrap interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimate {
+    /// The sample mean.
+    pub mean: f64,
+    /// Lower end of the 95% interval.
+    pub lo: f64,
+    /// Upper end of the 95% interval.
+    pub hi: f64,
+    /// Number of values.
+    pub n: usize,
+}
+
+/// Bootstrap resamples per interval.
+pub const RESAMPLES: usize = 2000;
+
+/// SplitMix64: a small seeded generator, so intervals are the same on every run.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        // Multiply-shift: unbiased enough for resampling indices.
+        ((u128::from(self.next()) * n as u128) >> 64) as usize
+    }
+}
+
+/// The mean of `values` with the percentile bootstrap 95% interval (`RESAMPLES` resamples from
+/// `seed`). Non-finite values are left out; no values give NaN.
+pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
+    let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    let n = v.len();
+    if n == 0 {
+        return Estimate {
+            mean: f64::NAN,
+            lo: f64::NAN,
+            hi: f64::NAN,
+            n: 0,
+        };
+    }
+    let mean = v.iter().sum::<f64>() / n as f64;
+    let mut rng = SplitMix(seed ^ 0x005E_ED0F_B007);
+    let mut means: Vec<f64> = (0..RESAMPLES)
+        .map(|_| (0..n).map(|_| v[rng.below(n)]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let at = |q: f64| means[((q * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
+    Estimate {
+        mean,
+        lo: at(0.025),
+        hi: at(0.975),
+        n,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constant_values_have_no_spread_and_the_interval_holds_the_mean() {
+        let e = bootstrap(&[0.5; 40], 1);
+        assert_eq!((e.mean, e.lo, e.hi, e.n), (0.5, 0.5, 0.5, 40));
+        let v: Vec<f64> = (0..100).map(|i| f64::from(i % 2)).collect();
+        let e = bootstrap(&v, 7);
+        assert!((e.mean - 0.5).abs() < 1e-12);
+        // A proportion of 0.5 over 100 has a standard error of 0.05: the interval is about ±0.1.
+        assert!(
+            (0.38..0.44).contains(&e.lo) && (0.56..0.62).contains(&e.hi),
+            "{e:?}"
+        );
+        assert_eq!(bootstrap(&v, 7), e, "seeded");
+    }
+
+    #[test]
+    fn non_finite_values_are_left_out() {
+        let e = bootstrap(&[1.0, f64::INFINITY, 3.0], 0);
+        assert_eq!((e.mean, e.n), (2.0, 2));
+        assert!(bootstrap(&[], 0).mean.is_nan());
+    }
+}

@@ -1,0 +1,229 @@
+//! `zson-analyze summary`: every metric with a seeded 95% bootstrap interval, overall and by a
+//! grouping column, as a terminal table, CSV, JSON or Markdown.
+
+use std::collections::BTreeMap;
+
+use polars::prelude::*;
+use serde::Serialize;
+
+use crate::stats::{Estimate, bootstrap};
+
+/// The metrics summarised, under Habitat's names (columns of the episode table).
+pub const METRICS: [&str; 6] = [
+    "success",
+    "spl",
+    "soft_spl",
+    "distance_to_goal",
+    "num_steps",
+    "collisions.count",
+];
+
+/// Columns a summary can be grouped by.
+pub const GROUPS: [&str; 5] = ["goal_category", "scene_id", "config", "run", "agent"];
+
+/// Each metric's estimate for one group of episodes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row(pub BTreeMap<String, Estimate>);
+
+/// A whole summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// All episodes.
+    pub overall: Row,
+    /// The grouping column, when grouped.
+    pub by: Option<String>,
+    /// One row per value of the grouping column, in sorted order.
+    pub groups: BTreeMap<String, Row>,
+}
+
+fn column(df: &DataFrame, name: &str) -> PolarsResult<Vec<f64>> {
+    Ok(df
+        .column(name)?
+        .cast(&DataType::Float64)?
+        .f64()?
+        .iter()
+        .map(|v| v.unwrap_or(f64::NAN))
+        .collect())
+}
+
+fn row(values: &BTreeMap<&str, Vec<f64>>, idx: &[usize], seed: u64) -> Row {
+    Row(values
+        .iter()
+        .map(|(m, v)| {
+            let picked: Vec<f64> = idx.iter().map(|&i| v[i]).collect();
+            (m.to_string(), bootstrap(&picked, seed))
+        })
+        .collect())
+}
+
+/// Summarises the episode table `df`, grouped by `by` (one of [`GROUPS`]) when given.
+pub fn summarize(df: &DataFrame, by: Option<&str>, seed: u64) -> PolarsResult<Summary> {
+    let mut values = BTreeMap::new();
+    for m in METRICS {
+        values.insert(m, column(df, m)?);
+    }
+    let all: Vec<usize> = (0..df.height()).collect();
+    let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    if let Some(key) = by {
+        let keys = df.column(key)?.cast(&DataType::String)?;
+        for (i, k) in keys.str()?.iter().enumerate() {
+            groups
+                .entry(k.unwrap_or("(none)").to_string())
+                .or_default()
+                .push(i);
+        }
+    }
+    Ok(Summary {
+        overall: row(&values, &all, seed),
+        by: by.map(str::to_string),
+        groups: groups
+            .into_iter()
+            .map(|(k, idx)| (k, row(&values, &idx, seed)))
+            .collect(),
+    })
+}
+
+/// Output formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Aligned text for the terminal.
+    Table,
+    /// Comma-separated values, one line per group and metric.
+    Csv,
+    /// JSON (`overall` holds each metric's mean and interval).
+    Json,
+    /// A Markdown table.
+    Markdown,
+}
+
+impl Format {
+    /// Parses a `--format` value.
+    pub fn from_name(s: &str) -> Option<Format> {
+        match s {
+            "table" => Some(Format::Table),
+            "csv" => Some(Format::Csv),
+            "json" => Some(Format::Json),
+            "markdown" | "md" => Some(Format::Markdown),
+            _ => None,
+        }
+    }
+}
+
+fn cell(e: &Estimate, percent: bool) -> String {
+    if e.n == 0 {
+        return "-".into();
+    }
+    let k = if percent { 100.0 } else { 1.0 };
+    let d = if percent { 1 } else { 3 };
+    format!(
+        "{:.d$} [{:.d$}, {:.d$}]",
+        e.mean * k,
+        e.lo * k,
+        e.hi * k,
+        d = d
+    )
+}
+
+impl Summary {
+    fn rows(&self) -> Vec<(&str, &Row)> {
+        let mut out: Vec<(&str, &Row)> = self.groups.iter().map(|(k, r)| (k.as_str(), r)).collect();
+        out.push(("overall", &self.overall));
+        out
+    }
+
+    /// The summary in `format`.
+    pub fn render(&self, format: Format) -> String {
+        let head = self.by.as_deref().unwrap_or("group");
+        let n = |r: &Row| r.0.get("success").map_or(0, |e| e.n);
+        match format {
+            Format::Json => serde_json::to_string_pretty(self).unwrap_or_default(),
+            Format::Csv => {
+                let mut s = format!("{head},metric,n,mean,lo,hi\n");
+                for (g, r) in self.rows() {
+                    for (m, e) in &r.0 {
+                        s.push_str(&format!("{g},{m},{},{},{},{}\n", e.n, e.mean, e.lo, e.hi));
+                    }
+                }
+                s
+            }
+            Format::Table | Format::Markdown => {
+                let md = format == Format::Markdown;
+                let cols = [
+                    "SR (%)",
+                    "SPL",
+                    "SoftSPL",
+                    "dist_goal",
+                    "steps",
+                    "collisions",
+                ];
+                let mut s = String::new();
+                if md {
+                    s.push_str(&format!("| {head} | n | {} |\n", cols.join(" | ")));
+                    s.push_str(&format!("|---|---|{}\n", "---|".repeat(cols.len())));
+                } else {
+                    s.push_str(&format!("{head:<18} {:>5}", "n"));
+                    for c in cols {
+                        s.push_str(&format!(" {c:>22}"));
+                    }
+                    s.push('\n');
+                }
+                for (g, r) in self.rows() {
+                    let cells: Vec<String> = METRICS
+                        .iter()
+                        .map(|m| r.0.get(*m).map_or("-".into(), |e| cell(e, *m == "success")))
+                        .collect();
+                    if md {
+                        s.push_str(&format!("| {g} | {} | {} |\n", n(r), cells.join(" | ")));
+                    } else {
+                        s.push_str(&format!("{g:<18} {:>5}", n(r)));
+                        for c in cells {
+                            s.push_str(&format!(" {c:>22}"));
+                        }
+                        s.push('\n');
+                    }
+                }
+                s
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame() -> DataFrame {
+        df!(
+            "goal_category" => ["bed", "bed", "sofa", "sofa"],
+            "success" => [1.0f32, 0.0, 1.0, 1.0],
+            "spl" => [0.8f32, 0.0, 0.5, 0.7],
+            "soft_spl" => [0.8f32, 0.2, 0.5, 0.7],
+            "distance_to_goal" => [0.05f32, f32::INFINITY, 0.1, 0.02],
+            "num_steps" => [40u32, 500, 30, 20],
+            "collisions.count" => [0u32, 3, 1, 0],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn means_by_hand_with_intervals_that_hold_them() {
+        let s = summarize(&frame(), Some("goal_category"), 0).unwrap();
+        let o = &s.overall.0;
+        assert_eq!(o["success"].mean, 0.75);
+        assert!((o["spl"].mean - 0.5).abs() < 1e-6);
+        assert_eq!(
+            o["distance_to_goal"].n, 3,
+            "the unreachable distance is left out"
+        );
+        assert_eq!(s.groups["bed"].0["success"].mean, 0.5);
+        assert_eq!(s.groups["sofa"].0["success"].mean, 1.0);
+        for e in o.values() {
+            assert!(e.lo <= e.mean && e.mean <= e.hi, "{e:?}");
+        }
+        let json: serde_json::Value = serde_json::from_str(&s.render(Format::Json)).unwrap();
+        assert_eq!(json["overall"]["success"]["mean"], 0.75);
+        assert!(s.render(Format::Markdown).contains("| sofa | 2 |"));
+        assert!(s.render(Format::Csv).contains("bed,success,2,0.5,"));
+        assert!(s.render(Format::Table).contains("overall"));
+    }
+}

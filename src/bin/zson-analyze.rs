@@ -1,0 +1,100 @@
+//! zson-analyze: how good is an agent, from its recordings (episodes.parquet, .mcap).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use zson_analysis::load::{episodes, load_file};
+use zson_analysis::summary::{Format, GROUPS, summarize};
+
+/// Analyse zson recordings: metrics with intervals (more commands to come).
+#[derive(Debug, Parser)]
+#[command(name = "zson-analyze", version, about, long_about = None)]
+struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// SR, SPL, SoftSPL, distance_to_goal, steps and collisions, each with a 95% bootstrap
+    /// interval, overall and by a column.
+    Summary {
+        /// episodes.parquet tables and .mcap recordings (shards and runs together).
+        #[arg(required = true, value_name = "FILE")]
+        files: Vec<PathBuf>,
+        /// Group by goal_category, scene_id, config, run or agent.
+        #[arg(long, default_value = "goal_category")]
+        by: String,
+        /// Output: table, csv, json or markdown.
+        #[arg(long, default_value = "table")]
+        format: String,
+        /// Run labels, one per file (default: the file's folder, or its name).
+        #[arg(long, value_name = "LABEL")]
+        label: Vec<String>,
+        /// Seed of the bootstrap.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write the output here instead of printing it.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("zson-analyze: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    match args.command {
+        Command::Summary {
+            files,
+            by,
+            format,
+            label,
+            seed,
+            out,
+        } => {
+            let fmt = Format::from_name(&format).with_context(|| {
+                format!("--format {format}: expected table, csv, json or markdown")
+            })?;
+            if !GROUPS.contains(&by.as_str()) {
+                bail!("--by {by}: expected one of {}", GROUPS.join(", "));
+            }
+            if !label.is_empty() && label.len() != files.len() {
+                bail!(
+                    "--label given {} times for {} files: give one per file or none",
+                    label.len(),
+                    files.len()
+                );
+            }
+            let mut runs = Vec::new();
+            for (i, f) in files.iter().enumerate() {
+                if !f.is_file() {
+                    bail!("{}: no such file", f.display());
+                }
+                runs.push(load_file(f, label.get(i).map(String::as_str))?);
+            }
+            let df = episodes(&runs)?;
+            if df.height() == 0 {
+                bail!("no episodes in {} file(s)", files.len());
+            }
+            let s = summarize(&df, Some(&by), seed)?;
+            let text = s.render(fmt);
+            match out {
+                Some(p) => {
+                    std::fs::write(&p, text).with_context(|| format!("--out {}", p.display()))?
+                }
+                None => print!("{text}"),
+            }
+            Ok(())
+        }
+    }
+}
