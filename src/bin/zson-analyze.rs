@@ -24,7 +24,8 @@ enum Command {
         /// episodes.parquet tables and .mcap recordings (shards and runs together).
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
-        /// Group by goal_category, scene_id, config, run or agent.
+        /// Group by goal_category, scene_id, config, run, agent or difficulty (geodesic start
+        /// distance: <3, 3-5, >=5 m).
         #[arg(long, default_value = "goal_category")]
         by: String,
         /// Output: table, csv, json or markdown.

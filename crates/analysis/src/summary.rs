@@ -18,8 +18,28 @@ pub const METRICS: [&str; 6] = [
     "collisions.count",
 ];
 
-/// Columns a summary can be grouped by.
-pub const GROUPS: [&str; 5] = ["goal_category", "scene_id", "config", "run", "agent"];
+/// What a summary can be grouped by: columns, and `difficulty` (geodesic start distance in the
+/// design note's ImageNav bins).
+pub const GROUPS: [&str; 6] = [
+    "goal_category",
+    "scene_id",
+    "config",
+    "run",
+    "agent",
+    "difficulty",
+];
+
+/// The difficulty bin of a geodesic start distance (metres): easy below 3, medium below 5, hard
+/// from 5 (ImageNav's 1.5–3, 3–5 and 5–10 m).
+pub fn difficulty(geodesic: f64) -> &'static str {
+    if geodesic < 3.0 {
+        "1 easy (<3 m)"
+    } else if geodesic < 5.0 {
+        "2 medium (3-5 m)"
+    } else {
+        "3 hard (>=5 m)"
+    }
+}
 
 /// Each metric's estimate for one group of episodes.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -64,14 +84,22 @@ pub fn summarize(df: &DataFrame, by: Option<&str>, seed: u64) -> PolarsResult<Su
     }
     let all: Vec<usize> = (0..df.height()).collect();
     let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
-    if let Some(key) = by {
-        let keys = df.column(key)?.cast(&DataType::String)?;
-        for (i, k) in keys.str()?.iter().enumerate() {
-            groups
-                .entry(k.unwrap_or("(none)").to_string())
-                .or_default()
-                .push(i);
+    match by {
+        Some("difficulty") => {
+            for (i, g) in column(df, "geodesic_distance")?.into_iter().enumerate() {
+                groups.entry(difficulty(g).to_string()).or_default().push(i);
+            }
         }
+        Some(key) => {
+            let keys = df.column(key)?.cast(&DataType::String)?;
+            for (i, k) in keys.str()?.iter().enumerate() {
+                groups
+                    .entry(k.unwrap_or("(none)").to_string())
+                    .or_default()
+                    .push(i);
+            }
+        }
+        None => {}
     }
     Ok(Summary {
         overall: row(&values, &all, seed),
@@ -201,6 +229,7 @@ mod tests {
             "distance_to_goal" => [0.05f32, f32::INFINITY, 0.1, 0.02],
             "num_steps" => [40u32, 500, 30, 20],
             "collisions.count" => [0u32, 3, 1, 0],
+            "geodesic_distance" => [2.0f32, 6.0, 4.0, 2.5],
         )
         .unwrap()
     }
@@ -225,5 +254,8 @@ mod tests {
         assert!(s.render(Format::Markdown).contains("| sofa | 2 |"));
         assert!(s.render(Format::Csv).contains("bed,success,2,0.5,"));
         assert!(s.render(Format::Table).contains("overall"));
+        let d = summarize(&frame(), Some("difficulty"), 0).unwrap();
+        assert_eq!(d.groups["1 easy (<3 m)"].0["success"].n, 2);
+        assert_eq!(d.groups["3 hard (>=5 m)"].0["success"].mean, 0.0);
     }
 }
