@@ -283,6 +283,24 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         csv.contains(",success,4,") && csv.contains("r,success,4,"),
         "{csv}"
     );
+    // A run compared with its own MCAP: every episode paired, nothing won or lost.
+    let o = run(
+        analyze,
+        &[
+            "compare",
+            table.to_str().unwrap(),
+            mcap.to_str().unwrap(),
+            "--format",
+            "json",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (c["paired"].as_u64(), c["won"].as_u64(), c["lost"].as_u64()),
+        (Some(4), Some(0), Some(0))
+    );
+    assert_eq!(c["metrics"][1]["diff"]["mean"], 0.0);
     // Bad input names the flag or the file.
     for (args, needle) in [
         (

@@ -41,6 +41,20 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
     },
+    /// Two runs paired on (scene_id, episode_id): each metric's difference B − A with a 95%
+    /// bootstrap interval and a paired sign-flip test, and the episodes B wins and loses.
+    Compare {
+        /// Run A (episodes.parquet or .mcap).
+        a: PathBuf,
+        /// Run B.
+        b: PathBuf,
+        /// Output: table or json.
+        #[arg(long, default_value = "table")]
+        format: String,
+        /// Seed of the bootstrap and the test.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -55,6 +69,32 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<()> {
     match args.command {
+        Command::Compare { a, b, format, seed } => {
+            if format != "table" && format != "json" {
+                bail!("--format {format}: expected table or json");
+            }
+            let mut runs = Vec::new();
+            for f in [&a, &b] {
+                if !f.is_file() {
+                    bail!("{}: no such file", f.display());
+                }
+                runs.push(load_file(f, None)?);
+            }
+            let c = zson_analysis::compare::compare(&runs[0].1, &runs[1].1, seed);
+            if c.paired == 0 {
+                bail!(
+                    "{} and {} share no (scene_id, episode_id): nothing to pair",
+                    a.display(),
+                    b.display()
+                );
+            }
+            if format == "json" {
+                println!("{}", serde_json::to_string_pretty(&c)?);
+            } else {
+                print!("{}", c.table(&runs[0].0, &runs[1].0));
+            }
+            Ok(())
+        }
         Command::Summary {
             files,
             by,

@@ -4,6 +4,7 @@
 //! It reads files only (`episodes.parquet`, `.mcap`), never simulator state, so it works on any
 //! recording in zson's schema.
 
+pub mod compare;
 pub mod load;
 pub mod stats;
 pub mod summary;

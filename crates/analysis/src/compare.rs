@@ -1,0 +1,209 @@
+//! `zson-analyze compare A B`: two runs paired on `(scene_id, episode_id)` — each metric's mean
+//! difference (B − A) with a seeded bootstrap interval and a paired sign-flip test, and the
+//! episodes B wins and loses.
+
+use std::collections::HashMap;
+
+use serde::Serialize;
+use zson_record::table::EpisodeRow;
+
+use crate::stats::{Estimate, bootstrap};
+use crate::summary::METRICS;
+
+/// Sign-flip resamples of the paired test.
+pub const FLIPS: usize = 10_000;
+
+/// One metric's paired comparison.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Difference {
+    /// The metric.
+    pub metric: String,
+    /// Mean of B − A over the pairs, with its interval.
+    pub diff: Estimate,
+    /// Two-sided p-value of the paired sign-flip test (no difference).
+    pub p_value: f64,
+}
+
+/// The whole comparison.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Episodes in both runs.
+    pub paired: usize,
+    /// Episodes only in A, only in B.
+    pub unpaired: (usize, usize),
+    /// Episodes B succeeded on and A failed.
+    pub won: usize,
+    /// Episodes A succeeded on and B failed.
+    pub lost: usize,
+    /// Per metric.
+    pub metrics: Vec<Difference>,
+}
+
+fn metric(r: &EpisodeRow, m: &str) -> f64 {
+    let o = &r.outcome;
+    f64::from(match m {
+        "success" => o.success,
+        "spl" => o.spl,
+        "soft_spl" => o.soft_spl,
+        "distance_to_goal" => o.distance_to_goal,
+        "num_steps" => o.num_steps as f32,
+        "collisions.count" => o.collisions as f32,
+        _ => f32::NAN,
+    })
+}
+
+/// SplitMix64 bits for the sign flips.
+fn flips(seed: u64) -> impl FnMut() -> u64 {
+    let mut s = seed ^ 0xF11F_5EED;
+    move || {
+        s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = s;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+/// The paired sign-flip test of mean(d) = 0: the share of random sign assignments whose mean is
+/// at least as far from 0 (with the observed one counted, so p > 0).
+pub fn sign_flip_p(d: &[f64], seed: u64) -> f64 {
+    let d: Vec<f64> = d.iter().copied().filter(|x| x.is_finite()).collect();
+    if d.is_empty() {
+        return f64::NAN;
+    }
+    let observed = d.iter().sum::<f64>().abs();
+    let mut bits = flips(seed);
+    let mut extreme = 1usize;
+    for _ in 0..FLIPS {
+        let mut s = 0.0;
+        let mut word = 0u64;
+        for (i, x) in d.iter().enumerate() {
+            if i % 64 == 0 {
+                word = bits();
+            }
+            s += if word >> (i % 64) & 1 == 1 { *x } else { -*x };
+        }
+        if s.abs() >= observed - 1e-12 {
+            extreme += 1;
+        }
+    }
+    extreme as f64 / (FLIPS + 1) as f64
+}
+
+/// Compares run `b` against run `a`.
+pub fn compare(a: &[EpisodeRow], b: &[EpisodeRow], seed: u64) -> Comparison {
+    let key = |r: &EpisodeRow| (r.scene_id.clone(), r.episode_id.clone());
+    let in_a: HashMap<_, &EpisodeRow> = a.iter().map(|r| (key(r), r)).collect();
+    let pairs: Vec<(&EpisodeRow, &EpisodeRow)> = b
+        .iter()
+        .filter_map(|rb| in_a.get(&key(rb)).map(|ra| (*ra, rb)))
+        .collect();
+    let won = pairs
+        .iter()
+        .filter(|(x, y)| y.outcome.success > 0.5 && x.outcome.success <= 0.5)
+        .count();
+    let lost = pairs
+        .iter()
+        .filter(|(x, y)| x.outcome.success > 0.5 && y.outcome.success <= 0.5)
+        .count();
+    let metrics = METRICS
+        .iter()
+        .map(|m| {
+            let d: Vec<f64> = pairs
+                .iter()
+                .map(|(x, y)| metric(y, m) - metric(x, m))
+                .collect();
+            Difference {
+                metric: m.to_string(),
+                diff: bootstrap(&d, seed),
+                p_value: sign_flip_p(&d, seed),
+            }
+        })
+        .collect();
+    Comparison {
+        paired: pairs.len(),
+        unpaired: (a.len() - pairs.len(), b.len() - pairs.len()),
+        won,
+        lost,
+        metrics,
+    }
+}
+
+impl Comparison {
+    /// As aligned text.
+    pub fn table(&self, a: &str, b: &str) -> String {
+        let mut s = format!(
+            "{b} vs {a}: {} paired episodes ({} only in {a}, {} only in {b}); {b} wins {}, loses {}\n",
+            self.paired, self.unpaired.0, self.unpaired.1, self.won, self.lost
+        );
+        s.push_str(&format!(
+            "{:<18} {:>12} {:>24} {:>10}\n",
+            "metric", "mean diff", "95% interval", "p"
+        ));
+        for d in &self.metrics {
+            s.push_str(&format!(
+                "{:<18} {:>12.4} {:>24} {:>10.4}\n",
+                d.metric,
+                d.diff.mean,
+                format!("[{:.4}, {:.4}]", d.diff.lo, d.diff.hi),
+                d.p_value
+            ));
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zson_record::schema::EpisodeOutcome;
+
+    fn row(ep: &str, success: f32, spl: f32) -> EpisodeRow {
+        EpisodeRow {
+            run_index: 0,
+            scene_id: "s".into(),
+            episode_id: ep.into(),
+            task: "objectnav".into(),
+            goal: "bed".into(),
+            goal_category: Some("bed".into()),
+            agent: "x".into(),
+            checkpoint: None,
+            goal_encoder: None,
+            config: "B".into(),
+            seed: 0,
+            geodesic_distance: 3.0,
+            outcome: EpisodeOutcome {
+                scene_id: "s".into(),
+                episode_id: ep.into(),
+                success,
+                angle_success: 0.0,
+                spl,
+                soft_spl: spl,
+                distance_to_goal: 1.0,
+                angle_to_goal: 0.0,
+                collisions: 0,
+                num_steps: 10,
+                path_length: 1.0,
+                outcome: "x".into(),
+            },
+        }
+    }
+
+    #[test]
+    fn pairs_wins_losses_and_a_clear_difference() {
+        let a: Vec<_> = (0..30).map(|i| row(&i.to_string(), 0.0, 0.0)).collect();
+        let mut b: Vec<_> = (0..30).map(|i| row(&i.to_string(), 1.0, 0.6)).collect();
+        b[0] = row("0", 0.0, 0.0);
+        b.push(row("extra", 1.0, 1.0));
+        let c = compare(&a, &b, 0);
+        assert_eq!((c.paired, c.unpaired, c.won, c.lost), (30, (0, 1), 29, 0));
+        let sr = &c.metrics[0];
+        assert!((sr.diff.mean - 29.0 / 30.0).abs() < 1e-9);
+        assert!(sr.p_value < 0.001, "{}", sr.p_value);
+        // A run against itself: no difference, p = 1.
+        let same = compare(&a, &a, 0);
+        assert_eq!(same.metrics[1].diff.mean, 0.0);
+        assert!(same.metrics[1].p_value > 0.99);
+        assert!(c.table("a", "b").contains("wins 29"));
+    }
+}
