@@ -301,6 +301,25 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         (Some(4), Some(0), Some(0))
     );
     assert_eq!(c["metrics"][1]["diff"]["mean"], 0.0);
+    // The failure taxonomy over the MCAP's steps.
+    let o = run(
+        analyze,
+        &["failures", mcap.to_str().unwrap(), "--format", "json"],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let f: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let failed = (4.0 * (1.0 - b)).round() as usize;
+    assert_eq!(
+        f.as_array().unwrap().len(),
+        failed,
+        "one entry per failed episode"
+    );
+    let o = run(analyze, &["failures", mcap.to_str().unwrap()]);
+    assert!(
+        text(&o).contains(&format!("{failed} failed of 4")),
+        "{}",
+        text(&o)
+    );
     // Bad input names the flag or the file.
     for (args, needle) in [
         (

@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 use zson_analysis::load::{episodes, load_file};
 use zson_analysis::summary::{Format, GROUPS, summarize};
 
-/// Analyse zson recordings: metrics with intervals (more commands to come).
+/// Analyse zson recordings: metrics with intervals, paired comparisons, the failure taxonomy.
 #[derive(Debug, Parser)]
 #[command(name = "zson-analyze", version, about, long_about = None)]
 struct Args {
@@ -41,6 +41,16 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
     },
+    /// The failure taxonomy: each failed episode's primary mode (and secondary flags) by the
+    /// documented rules, counted by mode and category, with the episodes closest first.
+    Failures {
+        /// .mcap recordings (the rules read their step records).
+        #[arg(required = true, value_name = "FILE.mcap")]
+        files: Vec<PathBuf>,
+        /// Output: table or json.
+        #[arg(long, default_value = "table")]
+        format: String,
+    },
     /// Two runs paired on (scene_id, episode_id): each metric's difference B − A with a 95%
     /// bootstrap interval and a paired sign-flip test, and the episodes B wins and loses.
     Compare {
@@ -69,6 +79,36 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<()> {
     match args.command {
+        Command::Failures { files, format } => {
+            if format != "table" && format != "json" {
+                bail!("--format {format}: expected table or json");
+            }
+            let mut failures = Vec::new();
+            let mut episodes = 0usize;
+            for f in &files {
+                if f.extension().and_then(|e| e.to_str()) != Some("mcap") {
+                    bail!(
+                        "{}: expected an .mcap recording (the rules need its steps)",
+                        f.display()
+                    );
+                }
+                if !f.is_file() {
+                    bail!("{}: no such file", f.display());
+                }
+                let eps = zson_record::mcap_reader::McapEpisodes::open(f, Default::default())?;
+                for ep in eps {
+                    let ep = ep?;
+                    episodes += 1;
+                    failures.extend(zson_analysis::failures::classify(&ep));
+                }
+            }
+            if format == "json" {
+                println!("{}", serde_json::to_string_pretty(&failures)?);
+            } else {
+                print!("{}", zson_analysis::failures::table(&failures, episodes));
+            }
+            Ok(())
+        }
         Command::Compare { a, b, format, seed } => {
             if format != "table" && format != "json" {
                 bail!("--format {format}: expected table or json");

@@ -5,6 +5,7 @@
 //! recording in zson's schema.
 
 pub mod compare;
+pub mod failures;
 pub mod load;
 pub mod stats;
 pub mod summary;

@@ -1,0 +1,410 @@
+//! The failure taxonomy: every failed episode gets one primary mode by the rules below, applied
+//! in order to its step records (so it works on any recording in zson's schema), and secondary
+//! flags for the other behaviours it shows.
+//!
+//! 1. `stop_failure`: the agent was inside the success area at some step but the episode failed.
+//! 2. `stop_too_far`: it called STOP outside the area after the goal was seen (the paper's
+//!    "stopping short").
+//! 3. `misidentification`: it called STOP without ever seeing the goal.
+//! 4. `stuck`: it hit the step limit after a run of at least [`STUCK_RUN`] collisions without
+//!    getting nearer.
+//! 5. `looping`: it hit the step limit with at least [`LOOP_SHARE`] of its steps back within
+//!    [`LOOP_RADIUS`] of where it had been [`LOOP_GAP`] or more steps before.
+//! 6. `recognition_failure`: it saw the goal but never got [`APPROACH`] nearer than where it first
+//!    saw it.
+//! 7. `no_stop`: it saw the goal and approached it but never called STOP.
+//! 8. `exploration`: it never saw the goal and never stopped.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+use zson_record::schema::{EpisodeRecord, StepRecord};
+
+/// The goal counts as seen once it covers this share of the view (1%: a few objects' worth of
+/// pixels at 128×128, well above single stray pixels at a doorway's edge).
+pub const SEEN_FRACTION: f32 = 0.01;
+/// Collisions in a row, without progress, that make an episode `stuck` (8 steps is two metres
+/// of attempted motion).
+pub const STUCK_RUN: usize = 8;
+/// How near an earlier position a step must come to count as a revisit, metres (about one
+/// forward step and the agent's radius).
+pub const LOOP_RADIUS: f32 = 0.3;
+/// How many steps back a position must be to count as "earlier" (turning on the spot is not a
+/// loop).
+pub const LOOP_GAP: usize = 20;
+/// Share of revisiting steps that makes an episode `looping`.
+pub const LOOP_SHARE: f32 = 0.4;
+/// How much nearer than at first sight the agent must get to have approached the goal, metres.
+pub const APPROACH: f32 = 0.5;
+
+/// A failure mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Was inside the success area, failed anyway.
+    StopFailure,
+    /// Stopped outside the area after seeing the goal.
+    StopTooFar,
+    /// Stopped without ever seeing the goal.
+    Misidentification,
+    /// Collided repeatedly without progress until the step limit.
+    Stuck,
+    /// Revisited the same places until the step limit.
+    Looping,
+    /// Saw the goal, never approached it.
+    RecognitionFailure,
+    /// Saw and approached the goal, never called STOP.
+    NoStop,
+    /// Never saw the goal, never stopped.
+    Exploration,
+}
+
+impl Mode {
+    /// The mode's name, as tables print it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::StopFailure => "stop_failure",
+            Mode::StopTooFar => "stop_too_far",
+            Mode::Misidentification => "misidentification",
+            Mode::Stuck => "stuck",
+            Mode::Looping => "looping",
+            Mode::RecognitionFailure => "recognition_failure",
+            Mode::NoStop => "no_stop",
+            Mode::Exploration => "exploration",
+        }
+    }
+}
+
+/// A failed episode's classification.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Failure {
+    /// Scene id.
+    pub scene_id: String,
+    /// Episode id.
+    pub episode_id: String,
+    /// Goal category (or the task for ImageNav).
+    pub category: String,
+    /// The primary mode.
+    pub mode: Mode,
+    /// Other behaviours the episode shows.
+    pub flags: Vec<Mode>,
+    /// The nearest the agent came to the goal, metres.
+    pub closest: f32,
+}
+
+/// The success radius of the task: ObjectNav's distance is to the nearest view point (success
+/// within 0.1 m of one), ImageNav's to the goal (success within 1 m).
+fn success_radius(task: &str) -> f32 {
+    if task == "imagenav" { 1.0 } else { 0.1 }
+}
+
+fn stuck(steps: &[StepRecord]) -> bool {
+    let mut run = 0usize;
+    let mut best = f32::INFINITY;
+    for s in steps {
+        if s.collided && s.distance_to_goal >= best - 1e-3 {
+            run += 1;
+            if run >= STUCK_RUN {
+                return true;
+            }
+        } else {
+            run = 0;
+        }
+        best = best.min(s.distance_to_goal);
+    }
+    false
+}
+
+fn looping(steps: &[StepRecord]) -> bool {
+    if steps.len() <= LOOP_GAP {
+        return false;
+    }
+    let pos = |s: &StepRecord| (s.position[0], s.position[2]);
+    let revisits = (LOOP_GAP..steps.len())
+        .filter(|&i| {
+            let (x, z) = pos(&steps[i]);
+            steps[..i - LOOP_GAP].iter().any(|e| {
+                let (a, b) = pos(e);
+                (a - x).hypot(b - z) <= LOOP_RADIUS
+            })
+        })
+        .count();
+    revisits as f32 >= LOOP_SHARE * steps.len() as f32
+}
+
+/// Classifies an episode; `None` when it succeeded.
+pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
+    if ep.outcome.success > 0.5 {
+        return None;
+    }
+    let steps = &ep.steps;
+    let radius = success_radius(&ep.start.task);
+    let closest = steps
+        .iter()
+        .map(|s| s.distance_to_goal)
+        .fold(f32::INFINITY, f32::min);
+    let first_seen = steps
+        .iter()
+        .position(|s| s.goal_visible.unwrap_or(0.0) >= SEEN_FRACTION);
+    let seen = first_seen.is_some();
+    let approached = first_seen.is_some_and(|i| {
+        let at_sight = steps[i].distance_to_goal;
+        steps[i..]
+            .iter()
+            .any(|s| s.distance_to_goal <= at_sight - APPROACH)
+    });
+    let stopped = ep.outcome.outcome == "stopped_outside";
+    let (is_stuck, is_looping) = (stuck(steps), looping(steps));
+    let mode = if closest <= radius {
+        Mode::StopFailure
+    } else if stopped && seen {
+        Mode::StopTooFar
+    } else if stopped {
+        Mode::Misidentification
+    } else if is_stuck {
+        Mode::Stuck
+    } else if is_looping {
+        Mode::Looping
+    } else if seen && !approached {
+        Mode::RecognitionFailure
+    } else if seen {
+        Mode::NoStop
+    } else {
+        Mode::Exploration
+    };
+    let flags = [(is_stuck, Mode::Stuck), (is_looping, Mode::Looping)]
+        .into_iter()
+        .filter(|&(on, m)| on && m != mode)
+        .map(|(_, m)| m)
+        .collect();
+    Some(Failure {
+        scene_id: ep.start.scene_id.clone(),
+        episode_id: ep.start.episode_id.clone(),
+        category: ep
+            .start
+            .goal_category
+            .clone()
+            .unwrap_or_else(|| ep.start.task.clone()),
+        mode,
+        flags,
+        closest,
+    })
+}
+
+/// Mode × category counts, and per mode the episodes sorted by how close the agent came.
+pub fn table(failures: &[Failure], episodes: usize) -> String {
+    let mut counts: BTreeMap<Mode, BTreeMap<String, usize>> = BTreeMap::new();
+    for f in failures {
+        *counts
+            .entry(f.mode)
+            .or_default()
+            .entry(f.category.clone())
+            .or_default() += 1;
+    }
+    let mut s = format!(
+        "{} failed of {episodes} episodes\n{:<22} {:>6} {:>7}  by category\n",
+        failures.len(),
+        "mode",
+        "n",
+        "share"
+    );
+    for (mode, cats) in &counts {
+        let n: usize = cats.values().sum();
+        let by: Vec<String> = cats.iter().map(|(c, k)| format!("{c} {k}")).collect();
+        s.push_str(&format!(
+            "{:<22} {:>6} {:>6.1}%  {}\n",
+            mode.name(),
+            n,
+            100.0 * n as f32 / failures.len().max(1) as f32,
+            by.join(", ")
+        ));
+    }
+    for mode in counts.keys() {
+        let mut eps: Vec<&Failure> = failures.iter().filter(|f| f.mode == *mode).collect();
+        eps.sort_by(|a, b| a.closest.total_cmp(&b.closest));
+        s.push_str(&format!("\n{} (closest first):\n", mode.name()));
+        for f in eps {
+            let flags: Vec<&str> = f.flags.iter().map(|m| m.name()).collect();
+            s.push_str(&format!(
+                "  {} ep {} ({}): closest {:.2} m{}\n",
+                f.scene_id,
+                f.episode_id,
+                f.category,
+                f.closest,
+                if flags.is_empty() {
+                    String::new()
+                } else {
+                    format!(", also {}", flags.join(", "))
+                }
+            ));
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zson_record::schema::{CameraInfo, EpisodeOutcome, EpisodeStart};
+
+    fn step(k: u32, x: f32, d: f32, visible: f32, collided: bool) -> StepRecord {
+        StepRecord {
+            episode_id: "e".into(),
+            step: k,
+            position: [x, 0.0, 0.0],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+            action: Some(1),
+            action_name: None,
+            reward: 0.0,
+            reward_terms: [0.0; 5],
+            distance_to_goal: d,
+            angle_to_goal: 0.0,
+            collided,
+            goal_visible: Some(visible),
+            room: None,
+            goal_similarity: None,
+            action_probs: None,
+            value: None,
+            rgb: None,
+            depth: None,
+        }
+    }
+
+    fn episode(steps: Vec<StepRecord>, outcome: &str) -> EpisodeRecord {
+        EpisodeRecord {
+            start: EpisodeStart {
+                scene_id: "s".into(),
+                episode_id: "e".into(),
+                task: "objectnav".into(),
+                goal: "bed".into(),
+                goal_category: Some("bed".into()),
+                agent: "a".into(),
+                checkpoint: None,
+                goal_encoder: None,
+                config: "B".into(),
+                seed: 0,
+                start_position: [0.0; 3],
+                start_rotation: [0.0, 0.0, 0.0, 1.0],
+                geodesic_distance: 5.0,
+                goal_position: None,
+                goal_rotation: None,
+                goal_image: None,
+                camera: CameraInfo::default(),
+                shortest_path: vec![],
+                goal_embedding: None,
+                boxes: vec![],
+                map: None,
+                map_origin: [0.0; 2],
+                map_pixels_per_metre: 20.0,
+            },
+            outcome: EpisodeOutcome {
+                scene_id: "s".into(),
+                episode_id: "e".into(),
+                success: 0.0,
+                angle_success: 0.0,
+                spl: 0.0,
+                soft_spl: 0.0,
+                distance_to_goal: steps.last().map_or(5.0, |s| s.distance_to_goal),
+                angle_to_goal: 0.0,
+                collisions: 0,
+                num_steps: steps.len() as u32,
+                path_length: 0.0,
+                outcome: outcome.into(),
+            },
+            steps,
+        }
+    }
+
+    /// Walks forward along x, one 0.25 m step at a time, from distance `d0` getting `gain` nearer
+    /// a step, the goal visible from step `seen_at`.
+    fn walk(n: u32, d0: f32, gain: f32, seen_at: Option<u32>) -> Vec<StepRecord> {
+        (0..n)
+            .map(|k| {
+                let vis = if seen_at.is_some_and(|s| k >= s) {
+                    0.05
+                } else {
+                    0.0
+                };
+                step(
+                    k,
+                    0.25 * k as f32,
+                    (d0 - gain * k as f32).max(0.0),
+                    vis,
+                    false,
+                )
+            })
+            .collect()
+    }
+
+    fn mode(ep: &EpisodeRecord) -> Mode {
+        classify(ep).unwrap().mode
+    }
+
+    #[test]
+    fn each_rule_on_hand_built_steps() {
+        // Reached the area (0.05 m), then wandered off and stopped.
+        let mut s = walk(10, 1.0, 0.1, Some(2));
+        s.push(step(10, 3.0, 0.05, 0.2, false));
+        s.push(step(11, 3.2, 0.6, 0.2, false));
+        assert_eq!(mode(&episode(s, "stopped_outside")), Mode::StopFailure);
+        assert_eq!(
+            mode(&episode(walk(10, 3.0, 0.1, Some(3)), "stopped_outside")),
+            Mode::StopTooFar
+        );
+        assert_eq!(
+            mode(&episode(walk(10, 3.0, 0.1, None), "stopped_outside")),
+            Mode::Misidentification
+        );
+        // Bumping a wall for ten steps, no nearer.
+        let s: Vec<_> = (0..30)
+            .map(|k| step(k, 1.0, 4.0, 0.0, (5..15).contains(&k)))
+            .collect();
+        assert_eq!(mode(&episode(s, "step_limit")), Mode::Stuck);
+        // Back and forth between two places.
+        let s: Vec<_> = (0..100)
+            .map(|k| {
+                step(
+                    k,
+                    if (k / 10) % 2 == 0 { 0.0 } else { 1.0 },
+                    4.0,
+                    0.0,
+                    false,
+                )
+            })
+            .collect();
+        assert_eq!(mode(&episode(s, "step_limit")), Mode::Looping);
+        // Saw the goal at 4 m, never got nearer.
+        assert_eq!(
+            mode(&episode(walk(40, 4.0, 0.0, Some(5)), "step_limit")),
+            Mode::RecognitionFailure
+        );
+        // Saw it, came 2 m nearer, never stopped.
+        assert_eq!(
+            mode(&episode(walk(40, 4.0, 0.05, Some(5)), "step_limit")),
+            Mode::NoStop
+        );
+        assert_eq!(
+            mode(&episode(walk(40, 6.0, 0.0, None), "step_limit")),
+            Mode::Exploration
+        );
+    }
+
+    #[test]
+    fn successes_are_not_failures_and_flags_stack() {
+        let mut ok = episode(walk(5, 1.0, 0.25, Some(0)), "success");
+        ok.outcome.success = 1.0;
+        assert!(classify(&ok).is_none());
+        // Stopped without seeing the goal after getting stuck: primary misidentification, flagged.
+        let s: Vec<_> = (0..30).map(|k| step(k, 1.0, 4.0, 0.0, k < 12)).collect();
+        let f = classify(&episode(s, "stopped_outside")).unwrap();
+        assert_eq!(
+            (f.mode, f.flags.clone()),
+            (Mode::Misidentification, vec![Mode::Stuck])
+        );
+        let t = table(&[f], 2);
+        assert!(
+            t.contains("1 failed of 2") && t.contains("misidentification"),
+            "{t}"
+        );
+    }
+}
