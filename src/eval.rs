@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, mpsc};
 
 use anyhow::{Context, Result, bail};
-use zson_agent::encoder::{self, GoalEncoder, View, similarity};
+use zson_agent::encoder::{self, GoalEncoder, View, embed_goal, goal_view, similarity};
 use zson_agent::policy::{self, Policy};
 use zson_agent::semnav::SemNavPolicy;
 use zson_record::mcap_writer::McapWriter;
@@ -28,7 +28,7 @@ use zson_sim::geom::{Vec2, heading_quaternion};
 use zson_sim::geometry::{SceneGeometry, Surface};
 use zson_sim::map::{MapStyle, TopDownMap};
 use zson_sim::nav::NavGrid;
-use zson_sim::render::{Frame, Outputs, Renderer};
+use zson_sim::render::{Frame, Outputs};
 use zson_sim::rng::seed_for;
 use zson_sim::task::{Env, Episode, Goal, Observation, StepInfo};
 
@@ -299,46 +299,44 @@ fn ensure_house<'h>(
     scene_id: &str,
     agent_needs: Outputs,
 ) -> Result<&'h mut HouseCache> {
-    {
-        if cache.as_ref().map(|h| h.geo.scene.id.as_str()) != Some(scene_id) {
-            let scene = SceneGenerator::new()
-                .from_scene_id(scene_id)
-                .with_context(|| format!("unknown scene {scene_id}"))??;
-            let geo = &Arc::new(SceneGeometry::new(scene)?);
-            let images = opts.records_images();
-            let outputs = Outputs {
-                rgb: images || agent_needs.rgb,
-                depth: (images && opts.depth) || agent_needs.depth,
-                // Semantic pixels give the goal's visible fraction, recorded every step.
-                semantic: true,
-            };
-            let mut env = Env::new(geo.clone(), opts.config, Some(outputs));
-            env.max_steps = opts.max_steps;
-            let (boxes, map) = if images {
-                let m = TopDownMap::new(geo, Some(env.nav()), &MapStyle::default());
-                let mut png = Vec::new();
-                m.image
-                    .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-                (
-                    scene_boxes(geo),
-                    Some(ImageData::Png {
-                        width: m.image.width(),
-                        height: m.image.height(),
-                        bytes: png,
-                    }),
-                )
-            } else {
-                (Vec::new(), None)
-            };
-            *cache = Some(HouseCache {
-                geo: geo.clone(),
-                env,
-                boxes,
-                map,
-            });
-        }
-        cache.as_mut().context("house cache")
+    if cache.as_ref().map(|h| h.geo.scene.id.as_str()) != Some(scene_id) {
+        let scene = SceneGenerator::new()
+            .from_scene_id(scene_id)
+            .with_context(|| format!("unknown scene {scene_id}"))??;
+        let geo = &Arc::new(SceneGeometry::new(scene)?);
+        let images = opts.records_images();
+        let outputs = Outputs {
+            rgb: images || agent_needs.rgb,
+            depth: (images && opts.depth) || agent_needs.depth,
+            // Semantic pixels give the goal's visible fraction, recorded every step.
+            semantic: true,
+        };
+        let mut env = Env::new(geo.clone(), opts.config, Some(outputs));
+        env.max_steps = opts.max_steps;
+        let (boxes, map) = if images {
+            let m = TopDownMap::new(geo, Some(env.nav()), &MapStyle::default());
+            let mut png = Vec::new();
+            m.image
+                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+            (
+                scene_boxes(geo),
+                Some(ImageData::Png {
+                    width: m.image.width(),
+                    height: m.image.height(),
+                    bytes: png,
+                }),
+            )
+        } else {
+            (Vec::new(), None)
+        };
+        *cache = Some(HouseCache {
+            geo: geo.clone(),
+            env,
+            boxes,
+            map,
+        });
     }
+    cache.as_mut().context("house cache")
 }
 
 impl Worker<'_> {
@@ -360,9 +358,7 @@ impl Worker<'_> {
         let (goal_position, goal_rotation, goal_image, goal_embedding) = match &ep.goal {
             Goal::Image { position, heading } => {
                 // The goal image the agent is given: the view from the goal pose.
-                let mut view = Frame::default();
-                let pos = Vec2::from(*position);
-                Renderer::new().render(&geo, &cam, pos, *heading, Outputs::ALL, &mut view);
+                let view = goal_view(&geo, &cam, *position, *heading);
                 let embedding = encoder
                     .map(|e| {
                         e.embed_view(View {
@@ -384,7 +380,9 @@ impl Worker<'_> {
                 )
             }
             Goal::Object(_) => {
-                let embedding = encoder.map(|e| e.embed_text(&ep.goal_text())).transpose()?;
+                let embedding = encoder
+                    .map(|e| embed_goal(e, &ep.goal, &geo, &cam))
+                    .transpose()?;
                 (None, None, None, embedding)
             }
         };
@@ -651,6 +649,9 @@ pub fn run_planned(
         );
     }
     let total = plan.len();
+    // The encoder first: a bad one must fail before any file is created.
+    let encoder = make_encoder(opts)?;
+    let encoder = &encoder;
     let mut sinks = Sinks::create_or_resume(opts, plan)?;
     let mut results: Vec<EpisodeResult> = sinks.done.clone();
     let first = results.len();
@@ -664,8 +665,6 @@ pub fn run_planned(
     let room = Condvar::new();
     let abort = AtomicBool::new(false);
     let (tx, rx) = mpsc::sync_channel::<(usize, Result<EpisodeRecord>)>(window);
-    let encoder = make_encoder(opts)?;
-    let encoder = &encoder;
     let outcome: Result<()> = std::thread::scope(|scope| {
         for _ in 0..threads {
             let tx = tx.clone();

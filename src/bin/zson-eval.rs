@@ -217,11 +217,8 @@ fn options(a: &Args) -> Result<EvalOptions> {
     }
     let goal_encoder = match a.goal_encoder.as_str() {
         "none" => None,
-        name if name == "concept" || name.starts_with("clip:") => {
-            // Loads the model once here so that a bad archive fails before any episode.
-            zson_agent::encoder::by_name(name).with_context(|| format!("--goal-encoder {name}"))?;
-            Some(name.to_string())
-        }
+        // Loaded once, by the run, before any file is created: a bad archive fails there.
+        name if name == "concept" || name.starts_with("clip:") => Some(name.to_string()),
         name => bail!("--goal-encoder {name}: expected concept, clip:PATH or none"),
     };
     if let Some(d) = &a.dataset

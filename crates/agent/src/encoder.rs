@@ -1,8 +1,11 @@
 //! Goal encoders: one trait for everything that embeds a view and a text into one space, as CLIP
 //! does for ZSON. Outputs are L2-normalised, so a dot product is a cosine similarity.
 
+use zson_sim::config::CameraSpec;
+use zson_sim::geom::Vec2;
 use zson_sim::geometry::SceneGeometry;
-use zson_sim::render::Frame;
+use zson_sim::render::{Frame, Outputs, Renderer};
+use zson_sim::task::Goal;
 
 use std::path::Path;
 
@@ -54,6 +57,37 @@ pub trait GoalEncoder: Send + Sync {
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError>;
     /// Embeds a text (an object goal: "sofa", "kitchen sink", "a sink and a stove").
     fn embed_text(&self, text: &str) -> Result<Vec<f32>, EncoderError>;
+}
+
+/// The view an image goal is given by: from the goal pose, with every output (RGB for CLIP and
+/// the recordings, semantic pixels for `concept`).
+pub fn goal_view(geo: &SceneGeometry, cam: &CameraSpec, position: [f32; 2], heading: f32) -> Frame {
+    let mut view = Frame::default();
+    Renderer::new().render(
+        geo,
+        cam,
+        Vec2::from(position),
+        heading,
+        Outputs::ALL,
+        &mut view,
+    );
+    view
+}
+
+/// A goal's embedding: its text's for an object goal, its goal view's for an image goal.
+pub fn embed_goal(
+    encoder: &dyn GoalEncoder,
+    goal: &Goal,
+    geo: &SceneGeometry,
+    cam: &CameraSpec,
+) -> Result<Vec<f32>, EncoderError> {
+    match goal {
+        Goal::Object(g) => encoder.embed_text(&g.text),
+        Goal::Image { position, heading } => encoder.embed_view(View {
+            frame: &goal_view(geo, cam, *position, *heading),
+            geometry: geo,
+        }),
+    }
 }
 
 /// Cosine similarity of two L2-normalised embeddings.

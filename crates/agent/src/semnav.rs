@@ -18,11 +18,11 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module, RNN};
 use tch::{Device, Kind, Tensor};
 use zson_sim::motion::Action;
-use zson_sim::render::{Frame, Outputs, Renderer};
+use zson_sim::render::{Frame, Outputs};
 use zson_sim::rng::Rng;
-use zson_sim::task::{Env, Episode, Goal, Observation};
+use zson_sim::task::{Env, Episode, Observation};
 
-use crate::encoder::{GoalEncoder, View};
+use crate::encoder::{GoalEncoder, embed_goal};
 use crate::policy::{Decision, Policy};
 
 /// The visual encoders of the design.
@@ -480,26 +480,13 @@ impl SemNavPolicy {
         let Some(ep) = &self.episode else {
             return vec![0.0; self.net.config.goal_dim as usize];
         };
-        let e = match &ep.goal {
-            Goal::Object(g) => self.encoder.embed_text(&g.text),
-            Goal::Image { position, heading } => {
-                let mut view = Frame::default();
-                let cam = env.config().camera;
-                Renderer::new().render(
-                    env.geometry(),
-                    &cam,
-                    zson_sim::geom::Vec2::from(*position),
-                    *heading,
-                    Outputs::ALL,
-                    &mut view,
-                );
-                self.encoder.embed_view(View {
-                    frame: &view,
-                    geometry: env.geometry(),
-                })
-            }
-        };
-        e.unwrap_or_else(|_| vec![0.0; self.net.config.goal_dim as usize])
+        embed_goal(
+            self.encoder.as_ref(),
+            &ep.goal,
+            env.geometry(),
+            &env.config().camera,
+        )
+        .unwrap_or_else(|_| vec![0.0; self.net.config.goal_dim as usize])
     }
 }
 
