@@ -6,3 +6,4 @@
 pub mod eval;
 pub mod resume;
 pub mod summary;
+pub mod train;

@@ -35,7 +35,7 @@ fn one(c: &mut Criterion, name: &str, visual: VisualEncoder) {
         let state = net.zero_state(batch);
         g.throughput(Throughput::Elements(batch as u64));
         g.bench_function(format!("batch_{batch}"), |b| {
-            b.iter(|| tch::no_grad(|| net.step(&x, &goal, &prev, &state).logits))
+            b.iter(|| tch::no_grad(|| net.step(&x, &goal, &prev, None, &state).logits))
         });
     }
     g.finish();

@@ -82,26 +82,66 @@ impl GoalCache {
     ) -> Result<Self, GoalCacheError> {
         let generator = SceneGenerator::new();
         let mut geo: Option<Arc<SceneGeometry>> = None;
+        let mut parts = Vec::new();
+        let mut i = 0;
+        while i < episodes.len() {
+            // Runs of episodes of one scene are embedded in that scene.
+            let scene_id = &episodes[i].scene_id;
+            let n = episodes[i..]
+                .iter()
+                .take_while(|e| &e.scene_id == scene_id)
+                .count();
+            let run = &episodes[i..i + n];
+            if run.iter().any(|e| matches!(e.goal, Goal::Image { .. })) {
+                if geo.as_ref().map(|g| &g.scene.id) != Some(scene_id) {
+                    let scene = generator
+                        .from_scene_id(scene_id)
+                        .and_then(Result::ok)
+                        .and_then(|s| SceneGeometry::new(s).ok())
+                        .ok_or_else(|| GoalCacheError::Scene {
+                            episode: run[0].episode_id.clone(),
+                            scene: scene_id.clone(),
+                        })?;
+                    geo = Some(Arc::new(scene));
+                }
+                if let Some(g) = &geo {
+                    parts.push(Self::build_in(run, g, encoder, config)?);
+                }
+            }
+            i += n;
+        }
         let mut keys = Vec::new();
         let mut data = Vec::new();
-        for ep in episodes {
+        for p in parts {
+            keys.extend(p.header.keys);
+            data.extend(p.data);
+        }
+        Ok(Self::from_parts(
+            Header {
+                encoder: encoder.name(),
+                dim: encoder.dim(),
+                headings: HEADINGS,
+                keys,
+            },
+            data,
+        ))
+    }
+
+    /// As [`GoalCache::build`], for episodes of the one house `geo` (others are skipped).
+    pub fn build_in(
+        episodes: &[Episode],
+        geo: &SceneGeometry,
+        encoder: &dyn GoalEncoder,
+        config: &AgentConfig,
+    ) -> Result<Self, GoalCacheError> {
+        let mut keys = Vec::new();
+        let mut data = Vec::new();
+        for ep in episodes.iter().filter(|e| e.scene_id == geo.scene.id) {
             let Goal::Image { position, heading } = &ep.goal else {
                 continue;
             };
-            if geo.as_ref().map(|g| g.scene.id.as_str()) != Some(ep.scene_id.as_str()) {
-                let scene = generator
-                    .from_scene_id(&ep.scene_id)
-                    .and_then(Result::ok)
-                    .and_then(|s| SceneGeometry::new(s).ok())
-                    .ok_or_else(|| GoalCacheError::Scene {
-                        episode: ep.episode_id.clone(),
-                        scene: ep.scene_id.clone(),
-                    })?;
-                geo = Some(Arc::new(scene));
-            }
-            let Some(g) = &geo else { continue };
             let views = goal_views(
-                g,
+                geo,
                 &config.camera,
                 Vec2::from(*position),
                 *heading,
@@ -110,7 +150,7 @@ impl GoalCache {
             for v in &views {
                 data.extend(encoder.embed_view(View {
                     frame: v,
-                    geometry: g,
+                    geometry: geo,
                 })?);
             }
             keys.push((ep.scene_id.clone(), ep.episode_id.clone()));
@@ -183,19 +223,22 @@ impl GoalCache {
             path: path.to_path_buf(),
             what: e.to_string(),
         })?;
-        let tmp = path.with_extension("tmp");
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io)?);
-        f.write_all(MAGIC).map_err(io)?;
-        f.write_all(&FORMAT.to_le_bytes()).map_err(io)?;
-        f.write_all(&(json.len() as u64).to_le_bytes())
+        // A temporary file of its own, renamed over `path`: environments building the same
+        // house at once each write theirs, and the last rename wins with identical bytes.
+        let dir = path
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
+        let mut f = std::io::BufWriter::new(tmp);
+        f.write_all(&crate::framed::header(MAGIC, FORMAT, &json))
             .map_err(io)?;
-        f.write_all(&json).map_err(io)?;
         for x in &self.data {
             f.write_all(&x.to_le_bytes()).map_err(io)?;
         }
-        f.flush().map_err(io)?;
-        drop(f);
-        std::fs::rename(&tmp, path).map_err(io)
+        let tmp = f.into_inner().map_err(|e| io(e.into_error()))?;
+        tmp.persist(path).map_err(|e| io(e.error))?;
+        Ok(())
     }
 
     /// Reads a cache written by [`GoalCache::save`].

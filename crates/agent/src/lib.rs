@@ -1,6 +1,8 @@
 //! zson-agent: navigation agents on tch (libtorch) — goal encoders, the SemanticNav policy, PPO
 //! training and the baselines — behind one `Policy` trait that the evaluation loop drives.
 
+pub mod adam;
+pub mod augment;
 pub mod clip;
 pub mod concept;
 pub mod device;
@@ -9,4 +11,6 @@ pub mod framed;
 pub mod frontier;
 pub mod goal_cache;
 pub mod policy;
+pub mod ppo;
 pub mod semnav;
+pub mod vecenv;

@@ -22,7 +22,7 @@ use zson_sim::render::{Frame, Outputs};
 use zson_sim::rng::Rng;
 use zson_sim::task::{Env, Episode, Observation};
 
-use crate::encoder::{GoalEncoder, embed_goal};
+use crate::encoder::{GoalEncoder, View, embed_goal};
 use crate::policy::{Decision, Policy};
 
 /// The visual encoders of the design.
@@ -58,6 +58,14 @@ pub struct SemNavConfig {
     pub hidden: i64,
     /// LSTM layers.
     pub layers: i64,
+    /// Width the goal embedding is projected to by a linear layer before the LSTM (0: the
+    /// embedding goes in as it is). Keeps the recurrent core, and the shipped checkpoint, small.
+    #[serde(default)]
+    pub goal_proj: i64,
+    /// EmbCLIP's option: the frozen goal encoder's embedding of the observation goes in beside
+    /// the visual features (projected like the goal), with its cosine similarity to the goal.
+    #[serde(default)]
+    pub obs_embedding: bool,
 }
 
 impl SemNavConfig {
@@ -72,7 +80,40 @@ impl SemNavConfig {
             action_dim: 32,
             hidden: 512,
             layers: 2,
+            goal_proj: 0,
+            obs_embedding: false,
         }
+    }
+
+    /// The network `zson-train` trains on a CPU by default: the small CNN at 64×64, the goal
+    /// and (EmbCLIP) observation embeddings projected to 128, the paper's 2×512 LSTM. About
+    /// 5 M parameters, a 20 MB checkpoint.
+    pub fn cpu(goal_dim: i64, goal_encoder: &str) -> Self {
+        Self {
+            image_size: 64,
+            goal_proj: 128,
+            obs_embedding: true,
+            ..Self::small(goal_dim, goal_encoder)
+        }
+    }
+
+    /// Width of the goal (and observation-embedding) features that enter the LSTM.
+    pub fn goal_width(&self) -> i64 {
+        if self.goal_proj > 0 {
+            self.goal_proj
+        } else {
+            self.goal_dim
+        }
+    }
+
+    /// Width of the LSTM's input.
+    pub fn lstm_input(&self) -> i64 {
+        let obs = if self.obs_embedding {
+            self.goal_width() + 1
+        } else {
+            0
+        };
+        self.visual_dim + self.goal_width() + obs + self.action_dim
     }
 }
 
@@ -122,6 +163,8 @@ pub struct SemNavNet {
     /// Its configuration.
     pub config: SemNavConfig,
     visual: nn::Sequential,
+    goal_proj: Option<nn::Linear>,
+    obs_proj: Option<nn::Linear>,
     action: nn::Embedding,
     lstm: nn::LSTM,
     actor: nn::Linear,
@@ -298,9 +341,19 @@ impl SemNavNet {
             }
         };
         let action = nn::embedding(p / "prev_action", 5, config.action_dim, Default::default());
+        let proj = |name: &str| {
+            nn::linear(
+                p / name,
+                config.goal_dim,
+                config.goal_proj,
+                Default::default(),
+            )
+        };
+        let goal_proj = (config.goal_proj > 0).then(|| proj("goal_proj"));
+        let obs_proj = (config.goal_proj > 0 && config.obs_embedding).then(|| proj("obs_proj"));
         let lstm = nn::lstm(
             p / "lstm",
-            config.visual_dim + config.goal_dim + config.action_dim,
+            config.lstm_input(),
             config.hidden,
             nn::RNNConfig {
                 num_layers: config.layers,
@@ -313,6 +366,8 @@ impl SemNavNet {
         Ok(Self {
             config,
             visual,
+            goal_proj,
+            obs_proj,
             action,
             lstm,
             actor,
@@ -320,27 +375,84 @@ impl SemNavNet {
         })
     }
 
+    /// Sets the actor's bias of one action (the trainer starts STOP low: with STOP as likely as
+    /// any other action, a fresh policy ends most episodes within a few steps, learns that
+    /// stopping at once costs least, and collapses onto it before it ever reaches a goal).
+    pub fn set_action_bias(&mut self, action: Action, bias: f64) {
+        if let Some(b) = &mut self.actor.bs {
+            tch::no_grad(|| {
+                let _ = b.get(i64::from(action.id())).fill_(bias);
+            });
+        }
+    }
+
     /// A zero recurrent state for `batch` episodes.
     pub fn zero_state(&self, batch: i64) -> nn::LSTMState {
         self.lstm.zero_state(batch)
     }
 
-    /// One step: `rgb` `[B, 3, S, S]` in [0, 1], `goal` `[B, goal_dim]`, `prev_action` `[B]`.
+    /// The LSTM's input for a batch: `rgb` `[B, 3, S, S]` in [0, 1], `goal` `[B, goal_dim]`,
+    /// `prev_action` `[B]`, and (EmbCLIP option) the observation's embedding `[B, goal_dim]`.
+    pub fn features(
+        &self,
+        rgb: &Tensor,
+        goal: &Tensor,
+        prev_action: &Tensor,
+        obs_embedding: Option<&Tensor>,
+    ) -> Tensor {
+        let project = |l: &Option<nn::Linear>, t: &Tensor| match l {
+            Some(l) => l.forward(t),
+            None => t.shallow_clone(),
+        };
+        let mut parts = vec![self.visual.forward(rgb), project(&self.goal_proj, goal)];
+        if self.config.obs_embedding {
+            let o = match obs_embedding {
+                Some(o) => o.shallow_clone(),
+                None => goal.zeros_like(),
+            };
+            let cosine = (&o * goal).sum_dim_intlist(1, true, Kind::Float);
+            parts.push(project(&self.obs_proj, &o));
+            parts.push(cosine);
+        }
+        parts.push(self.action.forward(prev_action));
+        Tensor::cat(&parts, 1)
+    }
+
+    /// One recurrent step on features `[B, lstm_input]`: the top layer's output and the state.
+    pub fn core(&self, x: &Tensor, state: &nn::LSTMState) -> (Tensor, nn::LSTMState) {
+        let state = self.lstm.step(x, state);
+        let h = state.h().get(self.config.layers - 1);
+        (h, state)
+    }
+
+    /// The LSTM over a sequence `[B, T, lstm_input]` from `state`: the top layer's outputs
+    /// `[B, T, hidden]` and the final state (libtorch's fused sequence op: far cheaper than `T`
+    /// single steps, forward and backward).
+    pub fn core_seq(&self, x: &Tensor, state: &nn::LSTMState) -> (Tensor, nn::LSTMState) {
+        self.lstm.seq_init(x, state)
+    }
+
+    /// Action logits `[B, 4]` and values `[B]` from the LSTM output `[B, hidden]`.
+    pub fn heads(&self, h: &Tensor) -> (Tensor, Tensor) {
+        (self.actor.forward(h), self.critic.forward(h).squeeze_dim(1))
+    }
+
+    /// One step: `rgb` `[B, 3, S, S]` in [0, 1], `goal` `[B, goal_dim]`, `prev_action` `[B]`,
+    /// the observation's embedding when the network takes it.
     pub fn step(
         &self,
         rgb: &Tensor,
         goal: &Tensor,
         prev_action: &Tensor,
+        obs_embedding: Option<&Tensor>,
         state: &nn::LSTMState,
     ) -> StepOut {
-        let v = self.visual.forward(rgb);
-        let a = self.action.forward(prev_action);
-        let x = Tensor::cat(&[v, goal.shallow_clone(), a], 1);
-        let state = self.lstm.step(&x, state);
-        let h = state.h().get(self.config.layers - 1);
+        let x = self.features(rgb, goal, prev_action, obs_embedding);
+        let (h, state) = self.core(&x, state);
+        let (logits, value) = self.heads(&h);
         StepOut {
-            logits: self.actor.forward(&h),
-            value: self.critic.forward(&h).squeeze_dim(1),
+            logits,
+            value,
             state,
         }
     }
@@ -525,7 +637,19 @@ impl Policy for SemNavPolicy {
         };
         let x = observation_tensor(&obs.frame, self.net.config.image_size, self.device);
         let prev = Tensor::from_slice(&[self.prev]).to_device(self.device);
-        let out = tch::no_grad(|| self.net.step(&x, goal, &prev, state));
+        let obs_emb = if self.net.config.obs_embedding {
+            let e = self
+                .encoder
+                .embed_view(View {
+                    frame: &obs.frame,
+                    geometry: env.geometry(),
+                })
+                .unwrap_or_else(|_| vec![0.0; self.net.config.goal_dim as usize]);
+            Some(Tensor::from_slice(&e).view([1, -1]).to_device(self.device))
+        } else {
+            None
+        };
+        let out = tch::no_grad(|| self.net.step(&x, goal, &prev, obs_emb.as_ref(), state));
         let probs_t = out.logits.softmax(-1, Kind::Float).to_device(Device::Cpu);
         let p: Vec<f32> = Vec::<f32>::try_from(probs_t.flatten(0, -1)).unwrap_or_default();
         let mut probs = [0.25f32; 4];
@@ -584,12 +708,12 @@ mod tests {
         let x = Tensor::rand([2, 3, 128, 128], (Kind::Float, Device::Cpu));
         let g = Tensor::rand([2, 16], (Kind::Float, Device::Cpu));
         let a = Tensor::from_slice(&[START_TOKEN, 1]);
-        let out = net.step(&x, &g, &a, &net.zero_state(2));
+        let out = net.step(&x, &g, &a, None, &net.zero_state(2));
         assert_eq!(out.logits.size(), vec![2, 4]);
         assert_eq!(out.value.size(), vec![2]);
         assert_eq!(out.state.h().size(), vec![2, 2, 512]);
         // Two steps: the recurrent weights act on the first step's (non-zero) state.
-        let out2 = net.step(&x, &g, &a, &out.state);
+        let out2 = net.step(&x, &g, &a, None, &out.state);
         let loss = out2.logits.sum(Kind::Float) + out2.value.sum(Kind::Float);
         loss.backward();
         let missing: Vec<String> = vs
@@ -619,7 +743,7 @@ mod tests {
             let x = Tensor::rand([1, 3, 128, 128], (Kind::Float, Device::Cpu));
             let g = Tensor::rand([1, 8], (Kind::Float, Device::Cpu));
             let a = Tensor::from_slice(&[START_TOKEN]);
-            let out = net.step(&x, &g, &a, &net.zero_state(1));
+            let out = net.step(&x, &g, &a, None, &net.zero_state(1));
             assert_eq!(out.logits.size(), vec![1, 4], "{visual:?}");
             out.value.sum(Kind::Float).backward();
             let stem = vs
@@ -655,8 +779,8 @@ mod tests {
         let a = Tensor::from_slice(&[START_TOKEN]);
         let (o1, o2) = tch::no_grad(|| {
             (
-                net.step(&x, &g, &a, &net.zero_state(1)),
-                net2.step(&x, &g, &a, &net2.zero_state(1)),
+                net.step(&x, &g, &a, None, &net.zero_state(1)),
+                net2.step(&x, &g, &a, None, &net2.zero_state(1)),
             )
         });
         assert!(o1.logits.allclose(&o2.logits, 1e-6, 1e-6, false));

@@ -197,6 +197,15 @@ impl ChunkLog {
 impl RrdWriter {
     /// Creates (truncates) the file and writes the application's default blueprint.
     pub fn create(path: &Path, application_id: &'static str) -> Result<Self, RrdError> {
+        let mut w = Self::create_bare(path, application_id)?;
+        let blueprint = blueprint_messages(application_id).map_err(|m| w.rerun(m))?;
+        w.append(&blueprint)?;
+        Ok(w)
+    }
+
+    /// Creates (truncates) the file without a blueprint (for recordings other than episodes,
+    /// such as training curves, which rerun's default layout shows well).
+    pub fn create_bare(path: &Path, application_id: &'static str) -> Result<Self, RrdError> {
         let file = File::create(path).map_err(|source| RrdError::Io {
             path: path.to_path_buf(),
             source,
@@ -218,7 +227,7 @@ impl RrdWriter {
             path: path.to_path_buf(),
             source,
         })?;
-        let mut w = Self {
+        let w = Self {
             path: path.to_path_buf(),
             encoder,
             application_id,
@@ -228,9 +237,37 @@ impl RrdWriter {
             footer_hash: xxhash_rust::xxh32::Xxh32::new(StreamFooter::CRC_SEED),
             written: 0,
         };
-        let blueprint = blueprint_messages(application_id).map_err(|m| w.rerun(m))?;
-        w.append(&blueprint)?;
         Ok(w)
+    }
+
+    /// Appends a recording of scalar time series: `columns` (name, values) against `steps` on
+    /// the sequence timeline `timeline`, each series at entity `curves/<name>`. `ordinal` gives
+    /// the ids, as in [`RrdWriter::write`].
+    pub fn write_series(
+        &mut self,
+        recording: &str,
+        ordinal: u64,
+        timeline: &'static str,
+        steps: &[i64],
+        columns: &[(&str, Vec<f64>)],
+    ) -> Result<(), RrdError> {
+        let store = StoreId::recording(self.application_id, recording);
+        let mut log = ChunkLog::new(store.clone(), ordinal);
+        log.row_at(
+            EntityPath::properties(),
+            TimePoint::default(),
+            &rerun::RecordingInfo::new().with_name(recording),
+        );
+        for (name, values) in columns {
+            let entity = EntityPath::from(format!("curves/{name}"));
+            for (&t, &v) in steps.iter().zip(values) {
+                let tp = TimePoint::default().with(Timeline::new_sequence(timeline), t);
+                log.row_at(entity.clone(), tp, &rerun::Scalars::single(v));
+            }
+        }
+        let mut messages = vec![store_info(&store)];
+        messages.extend(log.finish().map_err(|m| self.rerun(m))?);
+        self.append(&messages)
     }
 
     fn rerun(&self, message: impl std::fmt::Display) -> RrdError {

@@ -229,6 +229,9 @@ pub struct Env {
     outputs: Option<Outputs>,
     /// Step limit.
     pub max_steps: u32,
+    /// Distance fields kept for recent goal sets (8 by default; a trainer cycling through a
+    /// house's episodes keeps one per episode).
+    pub field_cache: usize,
     reward_kind: Option<RewardKind>,
     episode: Option<Episode>,
     /// Distance fields of recent goal sets, the running episode's first (most recent first).
@@ -255,6 +258,7 @@ impl Env {
             renderer: Renderer::new(),
             outputs,
             max_steps: MAX_STEPS,
+            field_cache: FIELD_CACHE,
             reward_kind: None,
             episode: None,
             fields: Vec::new(),
@@ -331,7 +335,7 @@ impl Env {
             None => {
                 let f = DistanceField::new(&self.nav, &goal);
                 self.fields.insert(0, (goal, f));
-                self.fields.truncate(FIELD_CACHE);
+                self.fields.truncate(self.field_cache.max(1));
             }
         }
         self.goal_ids = match &episode.goal {

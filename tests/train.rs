@@ -1,0 +1,142 @@
+//! End to end: `zson-train` trains, checkpoints, resumes exactly, writes curves that rerun
+//! accepts, and its checkpoint runs in `zson-eval`; bad input is refused with a clear error.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use zson_record::tools::PythonEnv;
+
+const TRAIN: &str = env!("CARGO_BIN_EXE_zson-train");
+const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
+
+fn run(bin: &str, args: &[&str]) -> Output {
+    Command::new(bin)
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// A tiny run: 4 environments in 2 houses (the paper's 64-step rollouts: 256 steps an update).
+fn train(out: &Path, steps: u64, extra: &[&str]) -> Output {
+    let steps = steps.to_string();
+    let mut args = vec![
+        "--out",
+        out.to_str().unwrap(),
+        "--steps",
+        &steps,
+        "--envs",
+        "4",
+        "--houses",
+        "2",
+        "--max-steps",
+        "40",
+        "--checkpoint-every",
+        "2",
+        "--image-size",
+        "40",
+        "--distance",
+        "1.5-4",
+    ];
+    args.extend_from_slice(extra);
+    run(TRAIN, &args)
+}
+
+#[test]
+fn training_resumes_exactly_and_its_checkpoint_evaluates() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    // Four updates straight; two, then two more after a resume. Imitation for the first two.
+    let o = train(&a, 4 * 256, &["--imitation-steps", "512"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = train(&b, 2 * 256, &["--imitation-steps", "512"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = train(&b, 4 * 256, &["--imitation-steps", "512", "--resume"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let read = |p: &Path| std::fs::read(p).unwrap();
+    assert_eq!(
+        read(&a.join("checkpoint.zsck")),
+        read(&b.join("checkpoint.zsck")),
+        "a resumed run must end with the uninterrupted run's weights"
+    );
+    let csv = String::from_utf8(read(&a.join("curves.csv"))).unwrap();
+    assert_eq!(csv, String::from_utf8(read(&b.join("curves.csv"))).unwrap());
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 4);
+    assert_eq!(rows[3][1], 1024.0, "env_steps");
+    // Imitation follows the oracle: its episodes (1.5–4 m, well inside the step limit) succeed.
+    assert!(rows[1][3] > 0.9, "success under imitation {}", rows[1][3]);
+
+    // The curves open in rerun.
+    let env = PythonEnv::locate();
+    let mut cmd = env.rerun().expect("rerun CLI");
+    cmd.args(["rrd", "verify"]).arg(a.join("curves.rrd"));
+    let (ok, out, err) = PythonEnv::run(cmd, "rerun").expect("rerun runs");
+    assert!(ok, "rerun rrd verify: {out}\n{err}");
+
+    // The checkpoint is an agent for zson-eval.
+    let eval_out = dir.path().join("eval");
+    let o = run(
+        EVAL,
+        &[
+            "--agent",
+            "semnav",
+            "--checkpoint",
+            a.join("checkpoint.zsck").to_str().unwrap(),
+            "--episodes",
+            "2",
+            "--max-steps",
+            "30",
+            "--out",
+            eval_out.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(eval_out.join("episodes.parquet").is_file());
+}
+
+#[test]
+fn bad_training_input_is_refused_with_the_flag_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = train(&out, 256, &["--resume"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("trainer.zstr"), "{}", text(&o));
+    for (flag, value, says) in [
+        ("--lr", "0", "--lr 0"),
+        ("--visual", "vgg", "--visual vgg"),
+        ("--task", "pointnav", "--task pointnav"),
+        (
+            "--goal-encoder",
+            "clip:/no/such.pt",
+            "--goal-encoder clip:/no/such.pt",
+        ),
+        ("--init", "/no/such.zsck", "--init /no/such.zsck"),
+    ] {
+        let o = train(&out, 256, &[flag, value]);
+        assert!(!o.status.success(), "{flag} {value} was accepted");
+        assert!(text(&o).contains(says), "{flag} {value}: {}", text(&o));
+        assert!(!text(&o).contains("panicked"), "{}", text(&o));
+    }
+    // A folder with a run in it is not overwritten without --resume.
+    let o = train(&out, 256, &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = train(&out, 256, &[]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--resume"), "{}", text(&o));
+    // A resume with other options names the difference.
+    let o = train(&out, 512, &["--resume", "--seed", "3"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("other options"), "{}", text(&o));
+}
