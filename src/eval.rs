@@ -408,6 +408,10 @@ impl Worker<'_> {
                 Goal::Object(g) => Some(g.category.name().to_string()),
                 Goal::Image { .. } => None,
             },
+            goal_room: match &ep.goal {
+                Goal::Object(g) => g.room.map(|r| r.name().to_string()),
+                Goal::Image { .. } => None,
+            },
             agent: agent_name,
             checkpoint: opts.checkpoint.as_ref().map(|p| p.display().to_string()),
             goal_encoder: encoder.map(|e| e.name()),

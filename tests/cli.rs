@@ -320,6 +320,100 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         "{}",
         text(&o)
     );
+    // CLIP diagnostics: the alignment (two houses' objects) and each episode's similarity.
+    let o = run(
+        analyze,
+        &[
+            "clip",
+            mcap.to_str().unwrap(),
+            "--houses",
+            "2",
+            "--format",
+            "json",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let a = &c["alignment"];
+    let n = a["categories"].as_array().unwrap().len();
+    assert!(n >= 5, "{n} categories");
+    // Matched is the mean of the matrix's diagonal.
+    let diag: f64 = (0..n)
+        .map(|i| a["matrix"][i][i].as_f64().unwrap())
+        .sum::<f64>()
+        / n as f64;
+    assert!((diag - a["matched"].as_f64().unwrap()).abs() < 1e-5);
+    assert!(a["matched"].as_f64().unwrap() > a["unmatched"].as_f64().unwrap());
+    let eps = c["episodes"].as_array().unwrap();
+    assert_eq!(eps.len(), 4, "every episode records its similarity");
+    for e in eps {
+        let series: Vec<f64> = e["series"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let max = series.iter().copied().fold(f64::MIN, f64::max);
+        assert!((max - e["max"].as_f64().unwrap()).abs() < 1e-6);
+    }
+    // Plots: PNG and SVG of each chart.
+    let plots = dir.path().join("plots");
+    let o = run(
+        analyze,
+        &[
+            "plot",
+            table.to_str().unwrap(),
+            mcap.to_str().unwrap(),
+            "--out",
+            plots.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    for chart in [
+        "sr_by_category",
+        "spl_by_category",
+        "sr_by_distance",
+        "spl_by_distance",
+        "success_by_difficulty",
+        "episode_length",
+        "failure_modes",
+        "similarity_heatmap",
+    ] {
+        let png = image::open(plots.join(format!("{chart}.png"))).unwrap();
+        assert!(png.width() > 100, "{chart}.png");
+        let svg = std::fs::read_to_string(plots.join(format!("{chart}.svg"))).unwrap();
+        assert!(svg.contains("<svg"), "{chart}.svg");
+    }
+    // Triage: one section a failed episode, each with a recording that rerun accepts.
+    let tri = dir.path().join("triage");
+    let o = run(
+        analyze,
+        &[
+            "triage",
+            mcap.to_str().unwrap(),
+            "--out",
+            tri.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(tri.join("triage.md")).unwrap();
+    assert_eq!(md.matches("\n### ").count(), failed, "{md}");
+    assert!(
+        md.contains(&format!("{failed} of 4 episodes failed")),
+        "{md}"
+    );
+    let html = std::fs::read_to_string(tri.join("triage.html")).unwrap();
+    assert_eq!(html.matches("<div class=\"ep\">").count(), failed);
+    if failed > 0 {
+        let rrd = std::fs::read_dir(tri.join("episodes"))
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .path();
+        assert!(md.contains(&format!("rerun {}", rrd.display())), "{md}");
+        verify_rrd(&rrd);
+    }
     // Bad input names the flag or the file.
     for (args, needle) in [
         (
@@ -334,6 +428,13 @@ fn analyze_summarises_an_eval_run_with_intervals() {
             vec!["summary", table.to_str().unwrap(), "--format", "xml"],
             "--format xml",
         ),
+        (vec!["clip", "--config", "C"], "--config C"),
+        (
+            vec!["clip", "--goal-encoder", "clip:/no/such.pt"],
+            "/no/such.pt",
+        ),
+        (vec!["triage", table.to_str().unwrap()], "expected an .mcap"),
+        (vec!["plot", "/nonexistent/r.mcap"], "/nonexistent/r.mcap"),
     ] {
         let o = run(analyze, &args);
         assert!(!o.status.success());

@@ -5,10 +5,19 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use zson::analyze::{HeatmapSource, for_each_episode, plots, triage_report};
+use zson::diagnostics::alignment_set;
+use zson_agent::encoder;
+use zson_analysis::clip::{alignment, episode_similarity, episodes_table};
 use zson_analysis::load::{episodes, load_file};
 use zson_analysis::summary::{Format, GROUPS, summarize};
+use zson_record::table::EpisodeRow;
+use zson_sim::category::Category;
+use zson_sim::config::AgentConfig;
+use zson_sim::generator::Split;
 
-/// Analyse zson recordings: metrics with intervals, paired comparisons, the failure taxonomy.
+/// Analyse zson recordings: metrics with intervals, paired comparisons, the failure taxonomy,
+/// CLIP diagnostics, plots and triage reports.
 #[derive(Debug, Parser)]
 #[command(name = "zson-analyze", version, about, long_about = None)]
 struct Args {
@@ -51,6 +60,62 @@ enum Command {
         #[arg(long, default_value = "table")]
         format: String,
     },
+    /// CLIP diagnostics: the goal encoder's text × image alignment over the categories
+    /// (similarity matrix, retrieval top-1/top-5 both ways, matched vs unmatched cosine, the
+    /// modality gap, confused categories), from views of every goal object in the validation
+    /// houses; and, for recordings given, each episode's goal–observation similarity (maximum,
+    /// value at STOP, stops at a peak that was not the goal).
+    Clip {
+        /// .mcap recordings for the per-episode part (optional).
+        #[arg(value_name = "FILE.mcap")]
+        files: Vec<PathBuf>,
+        /// Goal encoder: concept or clip:PATH.
+        #[arg(long, default_value = "concept")]
+        goal_encoder: String,
+        /// Validation houses to take object views from (of 20).
+        #[arg(long, default_value_t = 20)]
+        houses: usize,
+        /// Camera configuration of the views: A or B.
+        #[arg(long, default_value = "B")]
+        config: String,
+        /// Categories: hm3d (6), mp3d (21) or all (25).
+        #[arg(long, default_value = "mp3d")]
+        categories: String,
+        /// Output: table or json.
+        #[arg(long, default_value = "table")]
+        format: String,
+    },
+    /// Plots as PNG and SVG: SR and SPL by category, SR and SPL by geodesic start distance,
+    /// success by difficulty, episode lengths, failure modes by category (from .mcap files)
+    /// and the goal encoder's text × image similarity heatmap; runs side by side.
+    Plot {
+        /// episodes.parquet tables and .mcap recordings.
+        #[arg(required = true, value_name = "FILE")]
+        files: Vec<PathBuf>,
+        /// Folder for the pictures.
+        #[arg(long, value_name = "DIR", default_value = "recordings/plots")]
+        out: PathBuf,
+        /// Run labels, one per file (default: the file's folder, or its name).
+        #[arg(long, value_name = "LABEL")]
+        label: Vec<String>,
+        /// Goal encoder of the similarity heatmap: concept, clip:PATH or none (no heatmap).
+        #[arg(long, default_value = "concept")]
+        goal_encoder: String,
+        /// Seed of the bootstrap.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// A triage report in Markdown and as one self-contained HTML page: failed episodes by
+    /// mode, each with its trajectory on the map, its last frame, its numbers and the command
+    /// that opens it in the rerun viewer.
+    Triage {
+        /// .mcap recordings (the report needs steps and frames).
+        #[arg(required = true, value_name = "FILE.mcap")]
+        files: Vec<PathBuf>,
+        /// Folder for the report.
+        #[arg(long, value_name = "DIR", default_value = "recordings/triage")]
+        out: PathBuf,
+    },
     /// Two runs paired on (scene_id, episode_id): each metric's difference B − A with a 95%
     /// bootstrap interval and a paired sign-flip test, and the episodes B wins and loses.
     Compare {
@@ -77,30 +142,142 @@ fn main() -> ExitCode {
     }
 }
 
+fn categories(name: &str) -> Result<Vec<Category>> {
+    Ok(match name {
+        "hm3d" => Category::HM3D.to_vec(),
+        "mp3d" => Category::MP3D.to_vec(),
+        "all" => Category::ALL.to_vec(),
+        other => bail!("--categories {other}: expected hm3d, mp3d or all"),
+    })
+}
+
+fn load_runs(files: &[PathBuf], label: &[String]) -> Result<Vec<(String, Vec<EpisodeRow>)>> {
+    if !label.is_empty() && label.len() != files.len() {
+        bail!(
+            "--label given {} times for {} files: give one per file or none",
+            label.len(),
+            files.len()
+        );
+    }
+    let mut runs = Vec::new();
+    for (i, f) in files.iter().enumerate() {
+        if !f.is_file() {
+            bail!("{}: no such file", f.display());
+        }
+        runs.push(load_file(f, label.get(i).map(String::as_str))?);
+    }
+    Ok(runs)
+}
+
 fn run(args: Args) -> Result<()> {
     match args.command {
+        Command::Clip {
+            files,
+            goal_encoder,
+            houses,
+            config,
+            categories: cats,
+            format,
+        } => {
+            if format != "table" && format != "json" {
+                bail!("--format {format}: expected table or json");
+            }
+            let config = AgentConfig::preset(&config)
+                .with_context(|| format!("--config {config}: expected A or B"))?;
+            if houses == 0 {
+                bail!("--houses 0: expected at least one house");
+            }
+            let enc = encoder::by_name(&goal_encoder)
+                .with_context(|| format!("--goal-encoder {goal_encoder}"))?;
+            let (texts, images) = alignment_set(
+                enc.as_ref(),
+                &config,
+                Split::Val,
+                houses,
+                &categories(&cats)?,
+            )?;
+            let a = alignment(&texts, &images).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let mut per_episode = Vec::new();
+            for_each_episode(&files, false, |_, ep| {
+                per_episode.extend(episode_similarity(&ep));
+                Ok(())
+            })?;
+            if !files.is_empty() && per_episode.is_empty() {
+                bail!(
+                    "no step in {} file(s) records a goal similarity (run zson-eval with a --goal-encoder)",
+                    files.len()
+                );
+            }
+            if format == "json" {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&serde_json::json!({
+                        "encoder": enc.name(), "alignment": a, "episodes": per_episode,
+                    }))?
+                );
+            } else {
+                println!("goal encoder {}\n", enc.name());
+                print!("{}", a.table());
+                if !per_episode.is_empty() {
+                    println!();
+                    print!("{}", episodes_table(&per_episode));
+                }
+            }
+            Ok(())
+        }
+        Command::Plot {
+            files,
+            out,
+            label,
+            goal_encoder,
+            seed,
+        } => {
+            let runs = load_runs(&files, &label)?;
+            let df = episodes(&runs)?;
+            if df.height() == 0 {
+                bail!("no episodes in {} file(s)", files.len());
+            }
+            let mcaps: Vec<PathBuf> = files
+                .iter()
+                .filter(|f| f.extension().and_then(|e| e.to_str()) == Some("mcap"))
+                .cloned()
+                .collect();
+            let enc = match goal_encoder.as_str() {
+                "none" => None,
+                name => {
+                    Some(encoder::by_name(name).with_context(|| format!("--goal-encoder {name}"))?)
+                }
+            };
+            let heat = enc.as_deref().map(|e| HeatmapSource {
+                encoder: e,
+                config: AgentConfig::B,
+                houses: 20,
+                categories: Category::MP3D.to_vec(),
+            });
+            let written = plots(&df, &mcaps, &out, heat, seed)?;
+            for f in &written {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
+        Command::Triage { files, out } => {
+            let [md, html] = triage_report(&files, &out)?;
+            println!("wrote {} and {}", md.display(), html.display());
+            Ok(())
+        }
         Command::Failures { files, format } => {
             if format != "table" && format != "json" {
                 bail!("--format {format}: expected table or json");
             }
             let mut failures = Vec::new();
             let mut episodes = 0usize;
-            for f in &files {
-                if f.extension().and_then(|e| e.to_str()) != Some("mcap") {
-                    bail!(
-                        "{}: expected an .mcap recording (the rules need its steps)",
-                        f.display()
-                    );
-                }
-                if !f.is_file() {
-                    bail!("{}: no such file", f.display());
-                }
-                let eps = zson_record::mcap_reader::McapEpisodes::open(f, Default::default())?;
-                for ep in eps {
-                    let ep = ep?;
-                    episodes += 1;
-                    failures.extend(zson_analysis::failures::classify(&ep));
-                }
+            for_each_episode(&files, false, |_, ep| {
+                episodes += 1;
+                failures.extend(zson_analysis::failures::classify(&ep));
+                Ok(())
+            })?;
+            if episodes == 0 {
+                bail!("no complete episode in {} file(s)", files.len());
             }
             if format == "json" {
                 println!("{}", serde_json::to_string_pretty(&failures)?);
@@ -149,20 +326,7 @@ fn run(args: Args) -> Result<()> {
             if !GROUPS.contains(&by.as_str()) {
                 bail!("--by {by}: expected one of {}", GROUPS.join(", "));
             }
-            if !label.is_empty() && label.len() != files.len() {
-                bail!(
-                    "--label given {} times for {} files: give one per file or none",
-                    label.len(),
-                    files.len()
-                );
-            }
-            let mut runs = Vec::new();
-            for (i, f) in files.iter().enumerate() {
-                if !f.is_file() {
-                    bail!("{}: no such file", f.display());
-                }
-                runs.push(load_file(f, label.get(i).map(String::as_str))?);
-            }
+            let runs = load_runs(&files, &label)?;
             let df = episodes(&runs)?;
             if df.height() == 0 {
                 bail!("no episodes in {} file(s)", files.len());

@@ -3,17 +3,21 @@
 //! flags for the other behaviours it shows.
 //!
 //! 1. `stop_failure`: the agent was inside the success area at some step but the episode failed.
-//! 2. `stop_too_far`: it called STOP outside the area after the goal was seen (the paper's
+//! 2. `wrong_room`: the goal names a room ("kitchen sink"), and the agent called STOP within
+//!    [`CONFUSION_RADIUS`] of an instance of the category in another room.
+//! 3. `stop_too_far`: it called STOP outside the area after the goal was seen (the paper's
 //!    "stopping short").
-//! 3. `misidentification`: it called STOP without ever seeing the goal.
-//! 4. `stuck`: it hit the step limit after a run of at least [`STUCK_RUN`] collisions without
+//! 4. `misidentification`: it called STOP without ever seeing the goal; the category of the
+//!    nearest other object within [`CONFUSION_RADIUS`] of where it stopped is recorded as the
+//!    confusion (dresser → cabinet).
+//! 5. `stuck`: it hit the step limit after a run of at least [`STUCK_RUN`] collisions without
 //!    getting nearer.
-//! 5. `looping`: it hit the step limit with at least [`LOOP_SHARE`] of its steps back within
+//! 6. `looping`: it hit the step limit with at least [`LOOP_SHARE`] of its steps back within
 //!    [`LOOP_RADIUS`] of where it had been [`LOOP_GAP`] or more steps before.
-//! 6. `recognition_failure`: it saw the goal but never got [`APPROACH`] nearer than where it first
+//! 7. `recognition_failure`: it saw the goal but never got [`APPROACH`] nearer than where it first
 //!    saw it.
-//! 7. `no_stop`: it saw the goal and approached it but never called STOP.
-//! 8. `exploration`: it never saw the goal and never stopped.
+//! 8. `no_stop`: it saw the goal and approached it but never called STOP.
+//! 9. `exploration`: it never saw the goal and never stopped.
 
 use std::collections::BTreeMap;
 
@@ -36,6 +40,10 @@ pub const LOOP_GAP: usize = 20;
 pub const LOOP_SHARE: f32 = 0.4;
 /// How much nearer than at first sight the agent must get to have approached the goal, metres.
 pub const APPROACH: f32 = 0.5;
+/// How near the stop position an object must be to count as what the agent stopped at,
+/// metres (the ObjectNav success distance is 0.1 m from a view point, itself within about 1 m
+/// of the object: 2 m takes in the object the agent was looking at, not the next room's).
+pub const CONFUSION_RADIUS: f32 = 2.0;
 
 /// A failure mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
@@ -43,6 +51,8 @@ pub const APPROACH: f32 = 0.5;
 pub enum Mode {
     /// Was inside the success area, failed anyway.
     StopFailure,
+    /// Stopped at an instance of the category in another room than the goal names.
+    WrongRoom,
     /// Stopped outside the area after seeing the goal.
     StopTooFar,
     /// Stopped without ever seeing the goal.
@@ -64,6 +74,7 @@ impl Mode {
     pub fn name(self) -> &'static str {
         match self {
             Mode::StopFailure => "stop_failure",
+            Mode::WrongRoom => "wrong_room",
             Mode::StopTooFar => "stop_too_far",
             Mode::Misidentification => "misidentification",
             Mode::Stuck => "stuck",
@@ -90,6 +101,30 @@ pub struct Failure {
     pub flags: Vec<Mode>,
     /// The nearest the agent came to the goal, metres.
     pub closest: f32,
+    /// The category of the nearest other object within [`CONFUSION_RADIUS`] of where the agent
+    /// stopped (episodes that ended with STOP).
+    pub confusion: Option<String>,
+}
+
+/// The nearest box labelled other than "wall" within [`CONFUSION_RADIUS`] of `at` (x, z) whose
+/// label `keep` accepts: its label and distance (to the box's footprint, approximately: centre
+/// distance less the smaller half size).
+fn nearest_object(
+    ep: &EpisodeRecord,
+    at: (f32, f32),
+    keep: impl Fn(&str) -> bool,
+) -> Option<(String, f32)> {
+    ep.start
+        .boxes
+        .iter()
+        .filter(|b| b.label != "wall" && keep(&b.label))
+        .map(|b| {
+            let d = (b.center[0] - at.0).hypot(b.center[2] - at.1);
+            let d = (d - b.half_size[0].min(b.half_size[2])).max(0.0);
+            (b.label.clone(), d)
+        })
+        .filter(|(_, d)| *d <= CONFUSION_RADIUS)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// The success radius of the task: ObjectNav's distance is to the nearest view point (success
@@ -155,8 +190,22 @@ pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
     });
     let stopped = ep.outcome.outcome == "stopped_outside";
     let (is_stuck, is_looping) = (stuck(steps), looping(steps));
+    let category = ep.start.goal_category.as_deref().unwrap_or("");
+    let stop_at = steps.last().map(|s| (s.position[0], s.position[2]));
+    let confusion = stop_at
+        .filter(|_| stopped)
+        .and_then(|at| nearest_object(ep, at, |l| l != category))
+        .map(|(l, _)| l);
+    let wrong_room = stopped
+        && ep.start.goal_room.as_ref().is_some_and(|goal_room| {
+            let stop_room = steps.last().and_then(|s| s.room.as_deref());
+            stop_room != Some(goal_room.as_str())
+                && stop_at.is_some_and(|at| nearest_object(ep, at, |l| l == category).is_some())
+        });
     let mode = if closest <= radius {
         Mode::StopFailure
+    } else if wrong_room {
+        Mode::WrongRoom
     } else if stopped && seen {
         Mode::StopTooFar
     } else if stopped {
@@ -188,6 +237,7 @@ pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
         mode,
         flags,
         closest,
+        confusion,
     })
 }
 
@@ -218,6 +268,20 @@ pub fn table(failures: &[Failure], episodes: usize) -> String {
             100.0 * n as f32 / failures.len().max(1) as f32,
             by.join(", ")
         ));
+    }
+    let mut pairs: BTreeMap<(String, String), usize> = BTreeMap::new();
+    for f in failures {
+        if let (Mode::Misidentification, Some(c)) = (f.mode, &f.confusion) {
+            *pairs.entry((f.category.clone(), c.clone())).or_default() += 1;
+        }
+    }
+    if !pairs.is_empty() {
+        let mut sorted: Vec<_> = pairs.into_iter().collect();
+        sorted.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+        s.push_str("\nmisidentification confusions (goal → object stopped at):\n");
+        for ((goal, other), n) in sorted {
+            s.push_str(&format!("  {goal} → {other}: {n}\n"));
+        }
     }
     for mode in counts.keys() {
         let mut eps: Vec<&Failure> = failures.iter().filter(|f| f.mode == *mode).collect();
@@ -278,6 +342,7 @@ mod tests {
                 task: "objectnav".into(),
                 goal: "bed".into(),
                 goal_category: Some("bed".into()),
+                goal_room: None,
                 agent: "a".into(),
                 checkpoint: None,
                 goal_encoder: None,
@@ -406,5 +471,44 @@ mod tests {
             t.contains("1 failed of 2") && t.contains("misidentification"),
             "{t}"
         );
+    }
+
+    fn object(label: &str, x: f32, z: f32) -> zson_record::schema::SceneBox {
+        zson_record::schema::SceneBox {
+            label: label.into(),
+            center: [x, 0.5, z],
+            half_size: [0.3, 0.5, 0.3],
+            yaw: 0.0,
+            color: [0; 3],
+        }
+    }
+
+    #[test]
+    fn misidentification_records_the_nearest_other_object_and_wrong_room_needs_a_room() {
+        // Stops at x = 2.25 (ten steps) without seeing the bed: a dresser 1 m away, a wall and
+        // a far sofa do not count.
+        let mut ep = episode(walk(10, 6.0, 0.1, None), "stopped_outside");
+        ep.start.boxes = vec![
+            object("wall", 2.25, 0.2),
+            object("dresser", 2.25, 1.3),
+            object("sofa", 9.0, 0.0),
+        ];
+        let f = classify(&ep).unwrap();
+        assert_eq!(f.mode, Mode::Misidentification);
+        assert_eq!(f.confusion.as_deref(), Some("dresser"));
+        let t = table(&[f], 1);
+        assert!(t.contains("bed → dresser: 1"), "{t}");
+        // The same stop beside a bed, for "bedroom bed", while in the hallway: wrong_room.
+        ep.start.boxes.push(object("bed", 2.0, -1.0));
+        ep.start.goal_room = Some("bedroom".into());
+        ep.steps.last_mut().unwrap().room = Some("hallway".into());
+        assert_eq!(classify(&ep).unwrap().mode, Mode::WrongRoom);
+        // In the named room it is not.
+        ep.steps.last_mut().unwrap().room = Some("bedroom".into());
+        assert_eq!(classify(&ep).unwrap().mode, Mode::Misidentification);
+        // Nor without a room in the goal.
+        ep.start.goal_room = None;
+        ep.steps.last_mut().unwrap().room = Some("hallway".into());
+        assert_eq!(classify(&ep).unwrap().mode, Mode::Misidentification);
     }
 }

@@ -20,13 +20,14 @@ pub const METRICS: [&str; 6] = [
 
 /// What a summary can be grouped by: columns, and `difficulty` (geodesic start distance in the
 /// design note's ImageNav bins).
-pub const GROUPS: [&str; 6] = [
+pub const GROUPS: [&str; 7] = [
     "goal_category",
     "scene_id",
     "config",
     "run",
     "agent",
     "difficulty",
+    "distance_bin",
 ];
 
 /// The difficulty bin of a geodesic start distance (metres): easy below 3, medium below 5, hard
@@ -39,6 +40,16 @@ pub fn difficulty(geodesic: f64) -> &'static str {
     } else {
         "3 hard (>=5 m)"
     }
+}
+
+/// The 2-metre bin of a geodesic start distance ("00-02 m", …, "10+ m"; zero-padded so that
+/// bins sort in order).
+pub fn distance_bin(geodesic: f64) -> String {
+    if !geodesic.is_finite() || geodesic >= 10.0 {
+        return "10+ m".into();
+    }
+    let lo = ((geodesic.max(0.0) / 2.0).floor() * 2.0) as u32;
+    format!("{lo:02}-{:02} m", lo + 2)
 }
 
 /// Each metric's estimate for one group of episodes.
@@ -88,6 +99,11 @@ pub fn summarize(df: &DataFrame, by: Option<&str>, seed: u64) -> PolarsResult<Su
         Some("difficulty") => {
             for (i, g) in column(df, "geodesic_distance")?.into_iter().enumerate() {
                 groups.entry(difficulty(g).to_string()).or_default().push(i);
+            }
+        }
+        Some("distance_bin") => {
+            for (i, g) in column(df, "geodesic_distance")?.into_iter().enumerate() {
+                groups.entry(distance_bin(g)).or_default().push(i);
             }
         }
         Some(key) => {

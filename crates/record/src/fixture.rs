@@ -28,6 +28,7 @@ pub fn episode(scene: &str, n: u32, steps: u32) -> EpisodeRecord {
         task: "objectnav".into(),
         goal: "sofa".into(),
         goal_category: Some("sofa".into()),
+        goal_room: None,
         agent: "random".into(),
         checkpoint: None,
         goal_encoder: None,

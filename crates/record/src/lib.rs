@@ -11,5 +11,6 @@ pub mod schema;
 pub mod table;
 pub mod tools;
 
-#[cfg(test)]
-pub(crate) mod fixture;
+/// Test data: small, fully populated episodes (for this and other crates' tests).
+#[doc(hidden)]
+pub mod fixture;

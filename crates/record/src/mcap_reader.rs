@@ -250,6 +250,12 @@ impl McapEpisodes {
                         }
                     }
                 }
+                topics::SCENE => {
+                    let boxes = decode_scene(&m).map_err(|e| self.format(e))?;
+                    if let Some((b, _)) = self.current.as_mut() {
+                        b.start.boxes = boxes;
+                    }
+                }
                 topics::GOAL_IMAGE | topics::MAP if self.options.images => {
                     let img = decode_image(&m).map_err(|e| self.format(e))?;
                     if let Some((b, _)) = self.current.as_mut() {
@@ -281,6 +287,38 @@ fn attach(step: &mut StepRecord, topic: &str, img: ImageData) {
     } else {
         step.rgb = Some(img);
     }
+}
+
+/// The scene's labelled boxes from `/scene` (as `mcap_writer` writes them: walls translucent
+/// and unlabelled, each other cube followed in order by its label).
+fn decode_scene(m: &RawMessage) -> Result<Vec<crate::schema::SceneBox>, String> {
+    let u = fg::SceneUpdate::decode(m.data.as_slice())
+        .map_err(|e| format!("{} at log time {}: {e}", m.topic, m.header.log_time))?;
+    let mut out = Vec::new();
+    for ent in &u.entities {
+        let mut labels = ent.texts.iter().map(|t| t.text.clone());
+        for c in &ent.cubes {
+            let color = c.color.unwrap_or_default();
+            let label = if color.a < 0.99 {
+                "wall".to_string()
+            } else {
+                labels.next().unwrap_or_default()
+            };
+            let pose = c.pose.unwrap_or_default();
+            let p = pose.position.unwrap_or_default();
+            let q = pose.orientation.unwrap_or_default();
+            let s = c.size.unwrap_or_default();
+            let byte = |v: f64| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+            out.push(crate::schema::SceneBox {
+                label,
+                center: [p.x as f32, p.y as f32, p.z as f32],
+                half_size: [(s.x / 2.0) as f32, (s.y / 2.0) as f32, (s.z / 2.0) as f32],
+                yaw: (2.0 * q.y.atan2(q.w)) as f32,
+                color: [byte(color.r), byte(color.g), byte(color.b)],
+            });
+        }
+    }
+    Ok(out)
 }
 
 fn decode_image(m: &RawMessage) -> Result<ImageData, String> {
@@ -359,9 +397,19 @@ mod tests {
         let back = read_episodes(&path, ReadOptions { images: true }).unwrap();
         assert_eq!(back.len(), 2);
         for (a, b) in eps.iter().zip(&back) {
-            // Boxes travel as a SceneUpdate, not in the JSON: the rest is exact.
+            // Boxes travel as a SceneUpdate, not in the JSON: their yaw comes back through a
+            // quaternion (to rounding); the rest is exact.
+            assert_eq!(a.start.boxes.len(), b.start.boxes.len());
+            assert!(!a.start.boxes.is_empty());
+            for (x, y) in a.start.boxes.iter().zip(&b.start.boxes) {
+                assert_eq!(
+                    (&x.label, x.center, x.half_size, x.color),
+                    (&y.label, y.center, y.half_size, y.color)
+                );
+                assert!((x.yaw - y.yaw).abs() < 1e-5, "yaw {} vs {}", x.yaw, y.yaw);
+            }
             let mut want = a.clone();
-            want.start.boxes.clear();
+            want.start.boxes = b.start.boxes.clone();
             assert_eq!(b, &want);
         }
         let mut r = McapEpisodes::open(&path, ReadOptions::default()).unwrap();
@@ -399,7 +447,7 @@ mod tests {
             assert_eq!(got.len(), want, "cut at {cut} of {}", bytes.len());
             assert_eq!(got[1], {
                 let mut e = eps[1].clone();
-                e.start.boxes.clear();
+                e.start.boxes = got[1].start.boxes.clone();
                 e
             });
             assert!(r.truncated(), "cut at {cut}: no footer");

@@ -80,6 +80,7 @@ pub const EPISODE_SCHEMA: &str = r#"{
     "task": {"type": "string"},
     "goal": {"type": "string"},
     "goal_category": {"type": ["string", "null"]},
+    "goal_room": {"type": ["string", "null"]},
     "agent": {"type": "string"},
     "checkpoint": {"type": ["string", "null"]},
     "goal_encoder": {"type": ["string", "null"]},

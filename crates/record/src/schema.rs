@@ -126,6 +126,9 @@ pub struct EpisodeStart {
     /// The goal category, for ObjectNav.
     #[serde(default)]
     pub goal_category: Option<String>,
+    /// The room a room-qualified object goal names ("kitchen" in "kitchen sink").
+    #[serde(default)]
+    pub goal_room: Option<String>,
     /// Agent name.
     #[serde(default)]
     pub agent: String,

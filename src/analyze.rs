@@ -1,0 +1,310 @@
+//! The `zson-analyze` commands that put several library parts together: `plot` (summaries,
+//! the taxonomy and the alignment as pictures) and `triage` (the report). Each reads recordings
+//! only, except the text × image heatmap, whose image side is rendered from the houses (see
+//! [`crate::diagnostics`]).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use polars::prelude::*;
+use zson_agent::encoder::GoalEncoder;
+use zson_analysis::clip::alignment;
+use zson_analysis::failures::{Failure, classify};
+use zson_analysis::plot::{self, Bars, Heatmap, Histogram, Stacked};
+use zson_analysis::summary::summarize;
+use zson_analysis::triage;
+use zson_record::mcap_reader::{McapEpisodes, ReadOptions};
+use zson_record::rrd::RrdWriter;
+use zson_record::schema::EpisodeRecord;
+use zson_sim::category::Category;
+use zson_sim::config::AgentConfig;
+use zson_sim::generator::Split;
+
+/// Streams the episodes of `.mcap` files, calling `f` with each (and the file's index).
+pub fn for_each_episode(
+    files: &[PathBuf],
+    images: bool,
+    mut f: impl FnMut(usize, EpisodeRecord) -> Result<()>,
+) -> Result<()> {
+    for (i, path) in files.iter().enumerate() {
+        if path.extension().and_then(|e| e.to_str()) != Some("mcap") {
+            bail!(
+                "{}: expected an .mcap recording (this command reads its steps)",
+                path.display()
+            );
+        }
+        if !path.is_file() {
+            bail!("{}: no such file", path.display());
+        }
+        let mut eps = McapEpisodes::open(path, ReadOptions { images })?;
+        while let Some(ep) = eps.next_episode()? {
+            f(i, ep)?;
+        }
+        if eps.truncated() {
+            eprintln!(
+                "zson-analyze: {}: the file ends early (an interrupted run); its complete episodes are read",
+                path.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// One run's estimates, a group each (None where it has no episode of the group).
+type RunSeries = (String, Vec<Option<zson_analysis::stats::Estimate>>);
+
+fn runs_of(df: &DataFrame) -> Result<Vec<String>> {
+    let mut runs: Vec<String> = df
+        .column("run")?
+        .str()?
+        .iter()
+        .flatten()
+        .map(str::to_string)
+        .collect();
+    runs.dedup();
+    let mut seen = Vec::new();
+    for r in runs {
+        if !seen.contains(&r) {
+            seen.push(r);
+        }
+    }
+    Ok(seen)
+}
+
+fn bars_by(
+    df: &DataFrame,
+    by: &str,
+    metric: &str,
+    seed: u64,
+) -> Result<(Vec<String>, Vec<RunSeries>)> {
+    let runs = runs_of(df)?;
+    let mut per_run = Vec::new();
+    let mut groups: Vec<String> = Vec::new();
+    for run in &runs {
+        let mask = df.column("run")?.str()?.equal(run.as_str());
+        let sub = df.filter(&mask)?;
+        let s = summarize(&sub, Some(by), seed)?;
+        for g in s.groups.keys() {
+            if !groups.contains(g) {
+                groups.push(g.clone());
+            }
+        }
+        per_run.push((run.clone(), s));
+    }
+    groups.sort();
+    let series = per_run
+        .into_iter()
+        .map(|(run, s)| {
+            let v = groups
+                .iter()
+                .map(|g| s.groups.get(g).and_then(|row| row.0.get(metric).copied()))
+                .collect();
+            (run, v)
+        })
+        .collect();
+    Ok((groups, series))
+}
+
+/// What `plot` draws the heatmap with.
+pub struct HeatmapSource<'a> {
+    /// The goal encoder.
+    pub encoder: &'a dyn GoalEncoder,
+    /// The camera the views are rendered with.
+    pub config: AgentConfig,
+    /// Houses of the validation split to take views from.
+    pub houses: usize,
+    /// Categories.
+    pub categories: Vec<Category>,
+}
+
+/// Writes every plot for `df` (and the failure modes of `mcaps`) to `out`; returns the files.
+pub fn plots(
+    df: &DataFrame,
+    mcaps: &[PathBuf],
+    out: &Path,
+    heat: Option<HeatmapSource<'_>>,
+    seed: u64,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(out).with_context(|| format!("--out {}", out.display()))?;
+    let mut files = Vec::new();
+    let charts = [
+        (
+            "sr_by_category",
+            "goal_category",
+            "success",
+            "Success rate by goal category",
+            "goal category",
+            "success rate (SR)",
+            Some(1.0),
+        ),
+        (
+            "spl_by_category",
+            "goal_category",
+            "spl",
+            "SPL by goal category",
+            "goal category",
+            "SPL",
+            Some(1.0),
+        ),
+        (
+            "sr_by_distance",
+            "distance_bin",
+            "success",
+            "Success rate by geodesic start distance",
+            "geodesic start distance",
+            "success rate (SR)",
+            Some(1.0),
+        ),
+        (
+            "spl_by_distance",
+            "distance_bin",
+            "spl",
+            "SPL by geodesic start distance",
+            "geodesic start distance",
+            "SPL",
+            Some(1.0),
+        ),
+        (
+            "success_by_difficulty",
+            "difficulty",
+            "success",
+            "Success by difficulty",
+            "difficulty (geodesic start distance)",
+            "success rate (SR)",
+            Some(1.0),
+        ),
+    ];
+    for (name, by, metric, title, x, y, y_max) in charts {
+        let (groups, series) = bars_by(df, by, metric, seed)?;
+        files.extend(plot::bars(
+            &out.join(name),
+            &Bars {
+                title: format!("{title} (95% bootstrap intervals)"),
+                x_label: x.into(),
+                y_label: y.into(),
+                groups,
+                series,
+                y_max,
+            },
+        )?);
+    }
+    let lengths: Vec<(String, Vec<f64>)> = runs_of(df)?
+        .into_iter()
+        .map(|run| -> Result<(String, Vec<f64>)> {
+            let mask = df.column("run")?.str()?.equal(run.as_str());
+            let sub = df.filter(&mask)?;
+            let v = sub
+                .column("num_steps")?
+                .cast(&DataType::Float64)?
+                .f64()?
+                .iter()
+                .flatten()
+                .collect();
+            Ok((run, v))
+        })
+        .collect::<Result<_>>()?;
+    let longest = lengths
+        .iter()
+        .flat_map(|(_, v)| v.iter().copied())
+        .fold(0.0, f64::max)
+        .max(1.0);
+    files.extend(plot::histogram(
+        &out.join("episode_length"),
+        &Histogram {
+            title: "Episode length".into(),
+            x_label: "steps".into(),
+            bin: (longest / 20.0).ceil().max(1.0),
+            x_max: longest + 1.0,
+            series: lengths,
+        },
+    )?);
+    if !mcaps.is_empty() {
+        let mut failures: Vec<Failure> = Vec::new();
+        for_each_episode(mcaps, false, |_, ep| {
+            failures.extend(classify(&ep));
+            Ok(())
+        })?;
+        let mut cats: Vec<String> = failures.iter().map(|f| f.category.clone()).collect();
+        cats.sort();
+        cats.dedup();
+        let mut modes: BTreeMap<_, Vec<f64>> = BTreeMap::new();
+        for f in &failures {
+            let row = modes.entry(f.mode).or_insert_with(|| vec![0.0; cats.len()]);
+            if let Some(i) = cats.iter().position(|c| *c == f.category) {
+                row[i] += 1.0;
+            }
+        }
+        files.extend(plot::stacked(
+            &out.join("failure_modes"),
+            &Stacked {
+                title: format!(
+                    "Failure modes by category ({} failed episodes)",
+                    failures.len()
+                ),
+                x_label: "goal category".into(),
+                y_label: "failed episodes".into(),
+                groups: cats,
+                layers: modes
+                    .into_iter()
+                    .map(|(m, v)| (m.name().to_string(), v))
+                    .collect(),
+            },
+        )?);
+    }
+    if let Some(h) = heat {
+        let (texts, images) = crate::diagnostics::alignment_set(
+            h.encoder,
+            &h.config,
+            Split::Val,
+            h.houses,
+            &h.categories,
+        )?;
+        let a = alignment(&texts, &images).map_err(|e| anyhow::anyhow!("alignment: {e}"))?;
+        files.extend(plot::heatmap(
+            &out.join("similarity_heatmap"),
+            &Heatmap {
+                title: format!(
+                    "{}: text × image cosine (mean per category; gap {:.2})",
+                    h.encoder.name(),
+                    a.modality_gap
+                ),
+                rows: a.categories.clone(),
+                columns: a.categories.clone(),
+                values: a.matrix.clone(),
+                y_label: "text goal".into(),
+                x_label: "views of the category".into(),
+            },
+        )?);
+    }
+    Ok(files)
+}
+
+/// Writes the triage report of `mcaps` to `out`: the reports, their pictures, and each failed
+/// episode as its own `.rrd` under `out/episodes/` (the command in the report opens it).
+pub fn triage_report(mcaps: &[PathBuf], out: &Path) -> Result<[PathBuf; 2]> {
+    let ep_dir = out.join("episodes");
+    std::fs::create_dir_all(&ep_dir).with_context(|| format!("--out {}", out.display()))?;
+    let mut entries = Vec::new();
+    let mut episodes = 0usize;
+    for_each_episode(mcaps, true, |_, ep| {
+        episodes += 1;
+        let Some(f) = classify(&ep) else {
+            return Ok(());
+        };
+        let stem = format!("{}_ep{}", ep.start.scene_id, ep.start.episode_id)
+            .replace(['/', ' ', '\\'], "_");
+        let rrd = ep_dir.join(format!("{stem}.rrd"));
+        let mut w = RrdWriter::create(&rrd, crate::eval::APPLICATION_ID)
+            .with_context(|| format!("writing {}", rrd.display()))?;
+        w.write(&ep, 0)?;
+        w.finish()?;
+        let command = format!("rerun {}", rrd.display());
+        entries.push(triage::entry(&ep, f, command));
+        Ok(())
+    })?;
+    if episodes == 0 {
+        bail!("no complete episode in {} file(s)", mcaps.len());
+    }
+    Ok(triage::write_report(out, &entries, episodes)?)
+}
