@@ -11,6 +11,7 @@ use std::sync::{Arc, Condvar, Mutex, mpsc};
 
 use anyhow::{Context, Result, bail};
 use zson_agent::encoder::{self, GoalEncoder, View, embed_goal, goal_view, similarity};
+use zson_agent::frontier::{FrontierParams, FrontierPolicy};
 use zson_agent::policy::{self, Policy};
 use zson_agent::semnav::SemNavPolicy;
 use zson_record::mcap_writer::McapWriter;
@@ -616,6 +617,16 @@ pub fn make_agent(opts: &EvalOptions) -> Result<Box<dyn Policy>> {
         let p = SemNavPolicy::load(ckpt, enc, false)
             .with_context(|| format!("--checkpoint {}", ckpt.display()))?;
         return Ok(Box::new(p));
+    }
+    if name == "frontier" {
+        // Goals are localised with the run's goal encoder (the concept encoder without one).
+        let enc_name = opts.goal_encoder.as_deref().unwrap_or("concept");
+        let enc =
+            encoder::by_name(enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?;
+        return Ok(Box::new(FrontierPolicy::new(
+            FrontierParams::default(),
+            enc,
+        )));
     }
     policy::by_name(name).with_context(|| {
         format!(

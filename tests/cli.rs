@@ -445,3 +445,29 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         );
     }
 }
+
+#[test]
+fn eval_takes_a_built_in_dataset_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let o = run(
+        EVAL,
+        &["--dataset", "imagenav-val", "--episodes", "2", "--out", out],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        (s["task"].as_str(), s["split"].as_str()),
+        (Some("imagenav"), Some("val"))
+    );
+    assert_eq!(
+        s["config"].as_str(),
+        Some("A"),
+        "ImageNav defaults to configuration A"
+    );
+    let o = run(EVAL, &["--dataset", "pointnav-val", "--out", out]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--dataset pointnav-val") && text(&o).contains("imagenav-val"));
+}

@@ -30,7 +30,8 @@ enum Command {
     /// SR, SPL, SoftSPL, distance_to_goal, steps and collisions, each with a 95% bootstrap
     /// interval, overall and by a column.
     Summary {
-        /// episodes.parquet tables and .mcap recordings (shards and runs together).
+        /// episodes.parquet tables, .mcap recordings and habitat-baselines eval_metrics.json files
+        /// (shards and runs together).
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
         /// Group by goal_category, scene_id, config, run, agent or difficulty (geodesic start
@@ -89,7 +90,7 @@ enum Command {
     /// success by difficulty, episode lengths, failure modes by category (from .mcap files)
     /// and the goal encoder's text × image similarity heatmap; runs side by side.
     Plot {
-        /// episodes.parquet tables and .mcap recordings.
+        /// episodes.parquet tables, .mcap recordings and habitat-baselines eval_metrics.json.
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
         /// Folder for the pictures.
@@ -119,7 +120,7 @@ enum Command {
     /// Two runs paired on (scene_id, episode_id): each metric's difference B − A with a 95%
     /// bootstrap interval and a paired sign-flip test, and the episodes B wins and loses.
     Compare {
-        /// Run A (episodes.parquet or .mcap).
+        /// Run A (episodes.parquet, .mcap or eval_metrics.json).
         a: PathBuf,
         /// Run B.
         b: PathBuf,

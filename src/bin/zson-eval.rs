@@ -21,8 +21,10 @@ use zson_sim::generator::Split;
 #[derive(Debug, Parser)]
 #[command(name = "zson-eval", version, about, long_about = None)]
 struct Args {
-    /// Episodes from a dataset file (zson-gen's json.gz, Habitat's layout) instead of generated ones.
-    #[arg(long, value_name = "PATH")]
+    /// Episodes from a dataset file (zson-gen's json.gz, Habitat's layout), or a built-in set
+    /// by name, generated on the fly: objectnav-val, objectnav-test, objectnav-train,
+    /// imagenav-val, imagenav-test, imagenav-train (the same as --task and --split).
+    #[arg(long, value_name = "PATH|NAME")]
     dataset: Option<PathBuf>,
 
     /// Task of generated episodes: objectnav (text goals) or imagenav (goal poses, 1.5–10 m).
@@ -157,11 +159,25 @@ fn check_writable(path: &std::path::Path, flag: &str, ext: &str) -> Result<()> {
     Ok(())
 }
 
+/// A built-in dataset name: `<task>-<split>`.
+fn builtin_dataset(name: &str) -> Option<(TaskKind, Split)> {
+    let (t, s) = name.split_once('-')?;
+    Some((TaskKind::from_name(t)?, Split::from_name(s)?))
+}
+
 fn options(a: &Args) -> Result<EvalOptions> {
-    let split = Split::from_name(&a.split)
+    let mut split = Split::from_name(&a.split)
         .with_context(|| format!("--split {}: expected train, val or test", a.split))?;
-    let task = TaskKind::from_name(&a.task)
+    let mut task = TaskKind::from_name(&a.task)
         .with_context(|| format!("--task {}: expected objectnav or imagenav", a.task))?;
+    let mut dataset = a.dataset.clone();
+    if let Some(d) = &a.dataset
+        && !d.exists()
+        && let Some((t, s)) = d.to_str().and_then(builtin_dataset)
+    {
+        (task, split) = (t, s);
+        dataset = None;
+    }
     let config = match &a.config {
         Some(c) => {
             AgentConfig::preset(c).with_context(|| format!("--config {c}: expected A or B"))?
@@ -221,13 +237,16 @@ fn options(a: &Args) -> Result<EvalOptions> {
         name if name == "concept" || name.starts_with("clip:") => Some(name.to_string()),
         name => bail!("--goal-encoder {name}: expected concept, clip:PATH or none"),
     };
-    if let Some(d) = &a.dataset
+    if let Some(d) = &dataset
         && !d.is_file()
     {
-        bail!("--dataset {}: no such file", d.display());
+        bail!(
+            "--dataset {}: no such file, nor a built-in set (objectnav-val, objectnav-test, objectnav-train, imagenav-val, imagenav-test, imagenav-train)",
+            d.display()
+        );
     }
     Ok(EvalOptions {
-        dataset: a.dataset.clone(),
+        dataset,
         task,
         split,
         episodes: a.episodes,

@@ -154,16 +154,29 @@ fn looping(steps: &[StepRecord]) -> bool {
     if steps.len() <= LOOP_GAP {
         return false;
     }
+    // Earlier positions in a grid of LOOP_RADIUS cells: a revisit lies in one of the 3 × 3
+    // cells around a step, so the rule costs O(steps), not O(steps²).
     let pos = |s: &StepRecord| (s.position[0], s.position[2]);
-    let revisits = (LOOP_GAP..steps.len())
-        .filter(|&i| {
-            let (x, z) = pos(&steps[i]);
-            steps[..i - LOOP_GAP].iter().any(|e| {
-                let (a, b) = pos(e);
-                (a - x).hypot(b - z) <= LOOP_RADIUS
+    let cell = |v: f32| (v / LOOP_RADIUS).floor() as i64;
+    let mut grid: std::collections::HashMap<(i64, i64), Vec<(f32, f32)>> =
+        std::collections::HashMap::new();
+    let mut revisits = 0usize;
+    for i in LOOP_GAP..steps.len() {
+        // Steps before i − LOOP_GAP are "earlier" for step i.
+        if i > LOOP_GAP {
+            let (a, b) = pos(&steps[i - LOOP_GAP - 1]);
+            grid.entry((cell(a), cell(b))).or_default().push((a, b));
+        }
+        let (x, z) = pos(&steps[i]);
+        let (cx, cz) = (cell(x), cell(z));
+        let near = (-1..=1).any(|dx| {
+            (-1..=1).any(|dz| {
+                grid.get(&(cx + dx, cz + dz))
+                    .is_some_and(|v| v.iter().any(|&(a, b)| (a - x).hypot(b - z) <= LOOP_RADIUS))
             })
-        })
-        .count();
+        });
+        revisits += usize::from(near);
+    }
     revisits as f32 >= LOOP_SHARE * steps.len() as f32
 }
 

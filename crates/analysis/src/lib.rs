@@ -7,6 +7,7 @@
 pub mod clip;
 pub mod compare;
 pub mod failures;
+pub mod habitat;
 pub mod load;
 pub mod plot;
 pub mod stats;

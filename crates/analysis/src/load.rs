@@ -1,5 +1,5 @@
-//! Loading runs: any number of `episodes.parquet` and `.mcap` files into one polars table of
-//! episodes, each row tagged with its run.
+//! Loading runs: any number of `episodes.parquet`, `.mcap` and habitat-baselines
+//! `eval_metrics.json` files into one polars table of episodes, each row tagged with its run.
 
 use std::path::{Path, PathBuf};
 
@@ -11,8 +11,13 @@ use zson_record::table::{self, EpisodeRow};
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
     /// A file zson-analyze does not read.
-    #[error("{0}: expected an episodes.parquet table or an .mcap recording")]
+    #[error(
+        "{0}: expected an episodes.parquet table, an .mcap recording or a habitat-baselines eval_metrics.json"
+    )]
     Kind(PathBuf),
+    /// A habitat-baselines file could not be read.
+    #[error(transparent)]
+    Habitat(#[from] crate::habitat::HabitatError),
     /// The table could not be read.
     #[error(transparent)]
     Table(#[from] table::TableError),
@@ -33,7 +38,7 @@ pub fn load_file(path: &Path, label: Option<&str>) -> Result<(String, Vec<Episod
             .and_then(|p| p.file_name())
             .and_then(|s| s.to_str())
         {
-            Some(dir) if stem == "episodes" => dir.to_string(),
+            Some(dir) if stem == "episodes" || stem == "eval_metrics" => dir.to_string(),
             _ => stem.to_string(),
         }
     });
@@ -44,6 +49,7 @@ pub fn load_file(path: &Path, label: Option<&str>) -> Result<(String, Vec<Episod
             .enumerate()
             .map(|(i, e)| EpisodeRow::of(e, i as u64))
             .collect(),
+        Some("json") => crate::habitat::load_eval_metrics(path)?,
         _ => return Err(LoadError::Kind(path.to_path_buf())),
     };
     Ok((run, rows))

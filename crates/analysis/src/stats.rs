@@ -36,8 +36,17 @@ impl SplitMix {
     }
 }
 
+/// Above this many values the resample means are drawn from their limiting distribution
+/// instead of by resampling (see [`bootstrap`]).
+pub const LARGE_SAMPLE: usize = 50_000;
+
 /// The mean of `values` with the percentile bootstrap 95% interval (`RESAMPLES` resamples from
 /// `seed`). Non-finite values are left out; no values give NaN.
+///
+/// A resample costs `n` draws, so for more than [`LARGE_SAMPLE`] values the `RESAMPLES`
+/// resample means are drawn directly from N(mean, s²/n), the bootstrap distribution of a mean
+/// of that many values to well within the resampling noise of 2000 draws (Berry–Esseen: the
+/// error shrinks as 1/√n); a million rows then take milliseconds instead of seconds.
 pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
     let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
     let n = v.len();
@@ -51,9 +60,24 @@ pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
     }
     let mean = v.iter().sum::<f64>() / n as f64;
     let mut rng = SplitMix(seed ^ 0x005E_ED0F_B007);
-    let mut means: Vec<f64> = (0..RESAMPLES)
-        .map(|_| (0..n).map(|_| v[rng.below(n)]).sum::<f64>() / n as f64)
-        .collect();
+    let mut means: Vec<f64> = if n > LARGE_SAMPLE {
+        // The bootstrap's variance of the mean: the plug-in variance over n.
+        let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;
+        let se = (var / n as f64).sqrt();
+        (0..RESAMPLES)
+            .map(|_| {
+                // Box–Muller from two uniforms in (0, 1].
+                let u1 = ((rng.next() >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
+                let u2 = (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
+                let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                mean + se * z
+            })
+            .collect()
+    } else {
+        (0..RESAMPLES)
+            .map(|_| (0..n).map(|_| v[rng.below(n)]).sum::<f64>() / n as f64)
+            .collect()
+    };
     means.sort_by(f64::total_cmp);
     let at = |q: f64| means[((q * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
     Estimate {
@@ -81,6 +105,26 @@ mod tests {
             "{e:?}"
         );
         assert_eq!(bootstrap(&v, 7), e, "seeded");
+    }
+
+    #[test]
+    fn large_samples_agree_with_resampling() {
+        // 60,000 proportions of 0.3: the interval is 0.3 ± 1.96·√(0.21/60000) ≈ ±0.0037, as
+        // resampling gives.
+        let v: Vec<f64> = (0..60_000)
+            .map(|i| f64::from(u8::from(i % 10 < 3)))
+            .collect();
+        let e = bootstrap(&v, 3);
+        let half = 1.96 * (0.21f64 / 60_000.0).sqrt();
+        assert!((e.mean - 0.3).abs() < 1e-12);
+        assert!(((e.mean - e.lo) - half).abs() < 0.0006, "{e:?}");
+        assert!(((e.hi - e.mean) - half).abs() < 0.0006, "{e:?}");
+        let small = bootstrap(&v[..LARGE_SAMPLE], 3);
+        let half_small = 1.96 * (0.21f64 / LARGE_SAMPLE as f64).sqrt();
+        assert!(
+            ((small.hi - small.lo) / 2.0 - half_small).abs() < 0.0006,
+            "{small:?}"
+        );
     }
 
     #[test]
