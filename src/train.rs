@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use tch::{Device, Tensor, nn};
 use zson_agent::encoder::{self, GoalEncoder};
 use zson_agent::framed;
-use zson_agent::ppo::{Ppo, PpoConfig, UpdateStats};
+use zson_agent::ppo::{Ppo, PpoConfig, STOP_BIAS, UpdateStats};
 use zson_agent::semnav::{self, SemNavConfig, SemNavNet, VisualEncoder};
 use zson_agent::vecenv::{TrainSetup, VecEnv};
 use zson_record::rrd::RrdWriter;
@@ -158,10 +158,6 @@ impl TrainOptions {
         c
     }
 }
-
-/// The actor's initial STOP bias: STOP starts at about 1% (e^-3 against three zero logits)
-/// instead of 25%; see [`SemNavNet::set_action_bias`].
-pub const STOP_BIAS: f64 = -3.0;
 
 /// The trainer file's header.
 #[derive(Debug, Serialize, Deserialize)]

@@ -24,6 +24,10 @@ use crate::augment::Augment;
 use crate::semnav::{START_TOKEN, SemNavNet};
 use crate::vecenv::{VecEnv, VecEnvError};
 
+/// The actor's initial STOP bias for a fresh network: STOP starts at about 1% (e^-3 against
+/// three zero logits) instead of 25%; see [`SemNavNet::set_action_bias`].
+pub const STOP_BIAS: f64 = -3.0;
+
 /// PPO's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PpoConfig {

@@ -35,6 +35,10 @@ pub struct RawMessages {
     file: BufReader<File>,
     reader: LinearReader,
     topics: BTreeMap<u16, String>,
+    /// Topics to read (None: all).
+    wanted: Option<std::collections::BTreeSet<String>>,
+    /// Channels of unwanted topics.
+    skip: std::collections::BTreeSet<u16>,
     truncated: bool,
     footer: bool,
     done: bool,
@@ -55,10 +59,17 @@ impl RawMessages {
                 LinearReaderOptions::default().with_skip_end_magic(true),
             ),
             topics: BTreeMap::new(),
+            wanted: None,
+            skip: std::collections::BTreeSet::new(),
             truncated: false,
             footer: false,
             done: false,
         })
+    }
+
+    /// Reads only messages on these topics (set before the first message).
+    pub fn only(&mut self, topics: &[&str]) {
+        self.wanted = Some(topics.iter().map(|t| t.to_string()).collect());
     }
 
     /// Whether the file ended before its footer (its writer was killed or is still writing).
@@ -104,6 +115,14 @@ impl RawMessages {
                     }
                 }
                 LinearReadEvent::Record { data, opcode } => {
+                    // Messages on unwanted channels are skipped unparsed and uncopied (a
+                    // message record starts with its channel id, u16 little-endian).
+                    if opcode == ::mcap::records::op::MESSAGE
+                        && data.len() >= 2
+                        && self.skip.contains(&u16::from_le_bytes([data[0], data[1]]))
+                    {
+                        continue;
+                    }
                     let record = match ::mcap::parse_record(opcode, data) {
                         Ok(r) => r,
                         Err(_) => {
@@ -114,6 +133,9 @@ impl RawMessages {
                     };
                     match record {
                         Record::Channel(c) => {
+                            if self.wanted.as_ref().is_some_and(|w| !w.contains(&c.topic)) {
+                                self.skip.insert(c.id);
+                            }
                             self.topics.insert(c.id, c.topic.clone());
                         }
                         Record::Message { header, data } => {
@@ -171,8 +193,20 @@ struct EpisodeRecordBuilder {
 impl McapEpisodes {
     /// Opens a file.
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapError> {
+        let mut raw = RawMessages::open(path)?;
+        let mut wanted = vec![topics::EPISODE, topics::STEP, topics::SCENE];
+        if options.images {
+            wanted.extend([
+                topics::RGB,
+                topics::RGB_RAW,
+                topics::DEPTH,
+                topics::GOAL_IMAGE,
+                topics::MAP,
+            ]);
+        }
+        raw.only(&wanted);
         Ok(Self {
-            raw: RawMessages::open(path)?,
+            raw,
             options,
             current: None,
             pending: BTreeMap::new(),
