@@ -66,6 +66,10 @@ pub struct TrainOptions {
     /// PPO; 0: PPO from the start, as the paper.
     #[serde(default)]
     pub imitation_steps: u64,
+    /// Environment steps after imitation (or from the start, with `init`) in which only the
+    /// critic learns.
+    #[serde(default)]
+    pub critic_warmup_steps: u64,
     /// Updates between checkpoints.
     pub checkpoint_every: u64,
     /// Distinct episodes a house.
@@ -97,6 +101,7 @@ impl TrainOptions {
             max_steps: d.max_steps,
             distance: d.distance,
             imitation_steps: 0,
+            critic_warmup_steps: 0,
             checkpoint_every: 25,
             episodes_per_house: d.episodes_per_house,
             passes: d.passes,
@@ -379,7 +384,10 @@ impl Trainer {
 
     /// One update; checkpoints when it falls on the interval or ends the run.
     pub fn update(&mut self) -> Result<UpdateStats> {
-        self.ppo.imitation = self.ppo.env_steps < self.options.imitation_steps;
+        let o = &self.options;
+        self.ppo.imitation = self.ppo.env_steps < o.imitation_steps;
+        self.ppo.critic_only =
+            !self.ppo.imitation && self.ppo.env_steps < o.imitation_steps + o.critic_warmup_steps;
         let s = self.ppo.update()?;
         let row = curve_row(&s);
         write_row(&mut self.csv, &row)?;

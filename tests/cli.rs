@@ -1,24 +1,11 @@
 //! End to end: the programs run as a user runs them, and their files open in their own readers.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use zson_record::tools::PythonEnv;
 
-fn run(bin: &str, args: &[&str]) -> Output {
-    Command::new(bin)
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::{run, text};
 
 const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
 const GEN: &str = env!("CARGO_BIN_EXE_zson-gen");

@@ -16,13 +16,8 @@ use zson_record::tools::PythonEnv;
 const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
 const SCRIPTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts");
 
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::text;
 
 /// The files of one run.
 struct Run {

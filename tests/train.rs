@@ -2,27 +2,15 @@
 //! accepts, and its checkpoint runs in `zson-eval`; bad input is refused with a clear error.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use zson_record::tools::PythonEnv;
 
 const TRAIN: &str = env!("CARGO_BIN_EXE_zson-train");
 const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
 
-fn run(bin: &str, args: &[&str]) -> Output {
-    Command::new(bin)
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::{run, text};
 
 /// A tiny run: 4 environments in 2 houses (the paper's 64-step rollouts: 256 steps an update).
 fn train(out: &Path, steps: u64, extra: &[&str]) -> Output {

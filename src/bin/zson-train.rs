@@ -87,6 +87,11 @@ struct Args {
     #[arg(long, default_value_t = 0)]
     imitation_steps: u64,
 
+    /// Environment steps after imitation (or at the start of a run from --init) in which only
+    /// the critic learns, as PIRLNav warms up the critic before RL fine-tuning.
+    #[arg(long, default_value_t = 0)]
+    critic_warmup_steps: u64,
+
     /// Updates between checkpoints.
     #[arg(long, default_value_t = 25)]
     checkpoint_every: u64,
@@ -152,6 +157,7 @@ fn options(a: &Args) -> Result<TrainOptions> {
     o.max_steps = a.max_steps;
     o.distance = parse_range(&a.distance)?;
     o.imitation_steps = a.imitation_steps;
+    o.critic_warmup_steps = a.critic_warmup_steps;
     o.checkpoint_every = a.checkpoint_every.max(1);
     o.init = a.init.clone();
     o.resume = a.resume;

@@ -85,6 +85,17 @@ impl Adam {
         })
     }
 
+    /// Clears the gradients of every variable whose name `keep` refuses (so that the next
+    /// [`Adam::step`] moves only the others).
+    pub fn retain_grads(&mut self, keep: impl Fn(&str) -> bool) {
+        for (name, t) in &mut self.vars {
+            let mut g = t.grad();
+            if g.defined() && !keep(name) {
+                let _ = g.zero_();
+            }
+        }
+    }
+
     /// One update from the current gradients.
     pub fn step(&mut self) {
         let c = self.config;
@@ -221,5 +232,28 @@ mod tests {
         assert!(other.state()[0].1.equal(&saved[0].1));
         let err = other.load_state(&saved[..1], 1).unwrap_err();
         assert!(err.contains("w"), "{err}");
+    }
+
+    #[test]
+    fn retained_gradients_alone_move() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let a = vs.root().var_copy("critic", &Tensor::from_slice(&[1.0f32]));
+        let b = vs.root().var_copy("actor", &Tensor::from_slice(&[1.0f32]));
+        let mut opt = Adam::new(
+            &vs,
+            AdamConfig {
+                lr: 0.1,
+                beta1: 0.9,
+                beta2: 0.999,
+                eps: 1e-8,
+                weight_decay: 0.0,
+            },
+        );
+        opt.zero_grad();
+        (&a * &b).sum(Kind::Float).backward();
+        opt.retain_grads(|n| n.starts_with("critic"));
+        opt.step();
+        assert!((a.double_value(&[0]) - 0.9).abs() < 1e-6);
+        assert_eq!(b.double_value(&[0]), 1.0);
     }
 }

@@ -116,15 +116,7 @@ impl GoalCache {
             keys.extend(p.header.keys);
             data.extend(p.data);
         }
-        Ok(Self::from_parts(
-            Header {
-                encoder: encoder.name(),
-                dim: encoder.dim(),
-                headings: HEADINGS,
-                keys,
-            },
-            data,
-        ))
+        Ok(Self::of_encoder(encoder, keys, data))
     }
 
     /// As [`GoalCache::build`], for episodes of the one house `geo` (others are skipped).
@@ -155,7 +147,11 @@ impl GoalCache {
             }
             keys.push((ep.scene_id.clone(), ep.episode_id.clone()));
         }
-        Ok(Self::from_parts(
+        Ok(Self::of_encoder(encoder, keys, data))
+    }
+
+    fn of_encoder(encoder: &dyn GoalEncoder, keys: Vec<(String, String)>, data: Vec<f32>) -> Self {
+        Self::from_parts(
             Header {
                 encoder: encoder.name(),
                 dim: encoder.dim(),
@@ -163,7 +159,7 @@ impl GoalCache {
                 keys,
             },
             data,
-        ))
+        )
     }
 
     fn from_parts(header: Header, data: Vec<f32>) -> Self {

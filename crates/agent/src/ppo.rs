@@ -186,6 +186,10 @@ pub struct Ppo {
     /// policy learns its actions by cross-entropy (behaviour cloning, PIRLNav's first stage),
     /// the critic its returns as in PPO.
     pub imitation: bool,
+    /// Critic warm-up (PIRLNav's, between imitation and RL): the policy acts, only the critic's
+    /// head learns (the value loss alone, every other gradient cleared), so that PPO's first
+    /// advantages come from the policy's own values, not the oracle's.
+    pub critic_only: bool,
     seed: u64,
     device: Device,
     state: (Tensor, Tensor),
@@ -259,6 +263,7 @@ impl Ppo {
             env_steps: 0,
             episodes: 0,
             imitation: false,
+            critic_only: false,
             seed,
             device,
             state,
@@ -525,9 +530,16 @@ impl Ppo {
                 } else {
                     pg_loss
                 };
-                let loss = &pg_loss + &v_loss * c.value_coef - &ent * c.entropy_coef;
+                let loss = if self.critic_only {
+                    &v_loss * c.value_coef
+                } else {
+                    &pg_loss + &v_loss * c.value_coef - &ent * c.entropy_coef
+                };
                 self.opt.zero_grad();
                 loss.backward();
+                if self.critic_only {
+                    self.opt.retain_grads(|name| name.starts_with("critic"));
+                }
                 let norm = self.opt.clip_grad_norm(c.max_grad_norm);
                 self.opt.step();
                 let (kl, clipped) = tch::no_grad(|| {

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::stats::Estimate;
@@ -137,22 +138,22 @@ fn group_label(groups: &[String], x: f64) -> String {
     }
 }
 
-fn draw_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, b: &Bars) -> Result<(), String> {
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart with one slot per group along x (labels rotated when there are many) and 0–`top`
+/// along y.
+fn category_axes<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    groups: &[String],
+    x_label: &str,
+    y_label: &str,
+    top: f64,
+) -> Result<Chart<'a, DB>, String> {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
-    root.fill(&WHITE).map_err(e)?;
-    let n = b.groups.len().max(1);
-    let top = b.y_max.unwrap_or_else(|| {
-        b.series
-            .iter()
-            .flat_map(|(_, v)| v.iter().flatten())
-            .map(|est| est.hi.max(est.mean))
-            .filter(|v| v.is_finite())
-            .fold(0.0, f64::max)
-            * 1.1
-    });
-    let top = if top > 0.0 { top } else { 1.0 };
+    let n = groups.len().max(1);
     let mut chart = ChartBuilder::on(root)
-        .caption(&b.title, ("sans-serif", 24))
+        .caption(title, ("sans-serif", 24))
         .margin(16)
         .x_label_area_size(if n > 6 { 110 } else { 50 })
         .y_label_area_size(70)
@@ -169,12 +170,39 @@ fn draw_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, b: &Bars) -> Res
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(n)
-        .x_label_formatter(&|x| group_label(&b.groups, *x))
+        .x_label_formatter(&|x| group_label(groups, *x))
         .x_label_style(label_style)
-        .x_desc(&b.x_label)
-        .y_desc(&b.y_label)
+        .x_desc(x_label)
+        .y_desc(y_label)
         .draw()
         .map_err(e)?;
+    Ok(chart)
+}
+
+/// The series legend, top right.
+fn legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|x| x.to_string())
+}
+
+fn draw_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, b: &Bars) -> Result<(), String> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let top = b.y_max.unwrap_or_else(|| {
+        b.series
+            .iter()
+            .flat_map(|(_, v)| v.iter().flatten())
+            .map(|est| est.hi.max(est.mean))
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max)
+            * 1.1
+    });
+    let top = if top > 0.0 { top } else { 1.0 };
+    let mut chart = category_axes(root, &b.title, &b.groups, &b.x_label, &b.y_label, top)?;
     let runs = b.series.len().max(1);
     let width = 0.8 / runs as f64;
     for (r, (run, values)) in b.series.iter().enumerate() {
@@ -209,13 +237,7 @@ fn draw_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, b: &Bars) -> Res
             }))
             .map_err(e)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)?;
-    Ok(())
+    legend(&mut chart)
 }
 
 /// Grouped bars with intervals, to `<stem>.png` and `<stem>.svg`.
@@ -229,35 +251,11 @@ fn draw_stacked<DB: DrawingBackend>(
 ) -> Result<(), String> {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let n = s.groups.len().max(1);
     let totals: Vec<f64> = (0..s.groups.len())
         .map(|g| s.layers.iter().map(|(_, v)| v[g]).sum())
         .collect();
     let top = totals.iter().copied().fold(0.0, f64::max).max(1.0) * 1.1;
-    let mut chart = ChartBuilder::on(root)
-        .caption(&s.title, ("sans-serif", 24))
-        .margin(16)
-        .x_label_area_size(if n > 6 { 110 } else { 50 })
-        .y_label_area_size(70)
-        .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), 0f64..top)
-        .map_err(e)?;
-    let label_style = if n > 6 {
-        ("sans-serif", 14)
-            .into_text_style(root)
-            .transform(FontTransform::Rotate90)
-    } else {
-        ("sans-serif", 15).into_text_style(root)
-    };
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(n)
-        .x_label_formatter(&|x| group_label(&s.groups, *x))
-        .x_label_style(label_style)
-        .x_desc(&s.x_label)
-        .y_desc(&s.y_label)
-        .draw()
-        .map_err(e)?;
+    let mut chart = category_axes(root, &s.title, &s.groups, &s.x_label, &s.y_label, top)?;
     let mut base = vec![0f64; s.groups.len()];
     for (k, (name, values)) in s.layers.iter().enumerate() {
         let color = palette(k);
@@ -279,13 +277,7 @@ fn draw_stacked<DB: DrawingBackend>(
             .label(name.clone())
             .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 12, y + 6)], color.filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)?;
-    Ok(())
+    legend(&mut chart)
 }
 
 /// Stacked bars, to `<stem>.png` and `<stem>.svg`.
@@ -432,13 +424,7 @@ fn draw_histogram<DB: DrawingBackend>(
             .label(run.clone())
             .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 12, y + 6)], color.filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)?;
-    Ok(())
+    legend(&mut chart)
 }
 
 /// Histograms, to `<stem>.png` and `<stem>.svg`.
