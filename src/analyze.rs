@@ -43,8 +43,9 @@ pub fn for_each_episode(
         }
         if eps.truncated() {
             eprintln!(
-                "zson-analyze: {}: the file ends early (an interrupted run); its complete episodes are read",
-                path.display()
+                "zson-analyze: {}: cut short ({}); its complete episodes are read",
+                path.display(),
+                eps.cut().unwrap_or_else(|| "no footer".into())
             );
         }
     }

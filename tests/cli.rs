@@ -401,6 +401,15 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         assert!(md.contains(&format!("rerun {}", rrd.display())), "{md}");
         verify_rrd(&rrd);
     }
+    // A cut file: what is intact is read, the cut is reported with the file and where.
+    let bytes = std::fs::read(&mcap).unwrap();
+    let torn = dir.path().join("torn.mcap");
+    std::fs::write(&torn, &bytes[..bytes.len() * 3 / 4]).unwrap();
+    let o = run(analyze, &["failures", torn.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("torn.mcap: cut short") && t.contains("byte"), "{t}");
+    assert!(!t.contains("panicked"), "{t}");
     // Bad input names the flag or the file.
     for (args, needle) in [
         (

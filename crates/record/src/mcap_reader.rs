@@ -40,6 +40,9 @@ pub struct RawMessages {
     /// Channels of unwanted topics.
     skip: std::collections::BTreeSet<u16>,
     truncated: bool,
+    /// Bytes read from the file so far, and what cut the stream short (with where).
+    read: u64,
+    cut: Option<String>,
     footer: bool,
     done: bool,
 }
@@ -62,6 +65,8 @@ impl RawMessages {
             wanted: None,
             skip: std::collections::BTreeSet::new(),
             truncated: false,
+            read: 0,
+            cut: None,
             footer: false,
             done: false,
         })
@@ -77,6 +82,14 @@ impl RawMessages {
         self.truncated || !self.footer
     }
 
+    /// What cut the stream short, and where (`None` for a complete file).
+    pub fn cut(&self) -> Option<String> {
+        self.cut.clone().or_else(|| {
+            (self.done && !self.footer)
+                .then(|| format!("the stream ended at byte {} without a footer", self.read))
+        })
+    }
+
     /// The next message, `None` at the end (or at a torn tail).
     pub fn next_message(&mut self) -> Result<Option<RawMessage>, McapError> {
         while !self.done {
@@ -89,6 +102,10 @@ impl RawMessages {
                     // A bad record after good ones is a torn tail: stop there.
                     self.done = true;
                     self.truncated = true;
+                    self.cut = Some(format!(
+                        "a bad record within the first {} bytes: {e}",
+                        self.read
+                    ));
                     if self.topics.is_empty() {
                         return Err(McapError::Mcap {
                             path: self.path.clone(),
@@ -107,10 +124,15 @@ impl RawMessages {
                         source,
                     })?;
                     self.reader.notify_read(got);
+                    self.read += got as u64;
                     if got == 0 {
                         // End of file before the reader was satisfied: no footer.
                         self.done = true;
                         self.truncated = true;
+                        self.cut = Some(format!(
+                            "the file ends at byte {} without a footer",
+                            self.read
+                        ));
                         return Ok(None);
                     }
                 }
@@ -216,6 +238,21 @@ impl McapEpisodes {
     /// Whether the file ended before its footer (a killed writer); call after the last episode.
     pub fn truncated(&self) -> bool {
         self.raw.truncated() || self.current.is_some()
+    }
+
+    /// What cut the file short and where, for a report; `None` for a complete file.
+    pub fn cut(&self) -> Option<String> {
+        let dropped = self.current.as_ref().map(|(b, _)| {
+            format!(
+                "; episode {} was incomplete and is left out",
+                b.start.episode_id
+            )
+        });
+        match (self.raw.cut(), dropped) {
+            (Some(c), d) => Some(format!("{c}{}", d.unwrap_or_default())),
+            (None, Some(d)) => Some(d.trim_start_matches("; ").to_string()),
+            (None, None) => None,
+        }
     }
 
     fn format(&self, what: String) -> McapError {
@@ -485,7 +522,17 @@ mod tests {
                 e
             });
             assert!(r.truncated(), "cut at {cut}: no footer");
+            // The report says where the file stops.
+            let why = r.cut().expect("a cut file says why");
+            assert!(
+                why.contains("byte") && why.contains(&cut.to_string())
+                    || why.contains("bad record"),
+                "{why}"
+            );
         }
+        let mut whole = McapEpisodes::open(&path, ReadOptions::default()).unwrap();
+        while whole.next_episode().unwrap().is_some() {}
+        assert_eq!(whole.cut(), None);
     }
 
     #[test]
