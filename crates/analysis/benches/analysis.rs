@@ -50,46 +50,45 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("analysis");
     g.sample_size(10);
 
-    // 1,000,000 episode rows.
-    let base = EpisodeRow::of(&fixture::episode("synth/val/0", 0, 1), 0);
-    let cats = ["chair", "bed", "plant", "toilet", "tv_monitor", "sofa"];
-    let rows: Vec<EpisodeRow> = (0..1_000_000u64)
-        .map(|i| {
-            let mut r = base.clone();
-            r.episode_id = i.to_string();
-            r.goal_category = Some(cats[(i % 6) as usize].into());
-            r.outcome.success = f32::from(u8::from(i % 3 == 0));
-            r.outcome.spl = (i % 100) as f32 / 100.0 * r.outcome.success;
-            r.geodesic_distance = 1.0 + (i % 90) as f32 / 10.0;
-            r
-        })
-        .collect();
-    let df = to_frame(&rows).expect("frame");
-    drop(rows);
+    // Each benchmark builds its data inside its closure, which criterion calls only when the
+    // benchmark is selected (`-- mcap` runs the MCAP one alone).
     g.throughput(Throughput::Elements(1_000_000));
     g.bench_function("summary_1m_episode_rows", |b| {
+        let base = EpisodeRow::of(&fixture::episode("synth/val/0", 0, 1), 0);
+        let cats = ["chair", "bed", "plant", "toilet", "tv_monitor", "sofa"];
+        let rows: Vec<EpisodeRow> = (0..1_000_000u64)
+            .map(|i| {
+                let mut r = base.clone();
+                r.episode_id = i.to_string();
+                r.goal_category = Some(cats[(i % 6) as usize].into());
+                r.outcome.success = f32::from(u8::from(i % 3 == 0));
+                r.outcome.spl = (i % 100) as f32 / 100.0 * r.outcome.success;
+                r.geodesic_distance = 1.0 + (i % 90) as f32 / 10.0;
+                r
+            })
+            .collect();
+        let df = to_frame(&rows).expect("frame");
+        drop(rows);
         b.iter(|| summarize(&df, Some("goal_category"), 0).expect("summary"))
     });
-    drop(df);
 
     // 10 million step rows: 20,000 episodes of 500 steps.
-    let eps: Vec<EpisodeRecord> = (0..20_000).map(|n| walk(n, 500)).collect();
     g.throughput(Throughput::Elements(10_000_000));
     g.bench_function("taxonomy_10m_step_rows", |b| {
+        let eps: Vec<EpisodeRecord> = (0..20_000).map(|n| walk(n, 500)).collect();
         b.iter(|| eps.iter().filter_map(classify).count())
     });
 
     // Reading 100,000 steps (200 episodes) from an MCAP file.
-    let dir = tempfile::tempdir().expect("temp dir");
-    let path = dir.path().join("steps.mcap");
-    let mut w = McapWriter::create(&path).expect("mcap");
-    for ep in &eps[..200] {
-        w.write(ep).expect("write");
-    }
-    w.finish().expect("finish");
-    drop(eps);
     g.throughput(Throughput::Elements(100_000));
     g.bench_function("mcap_read_100k_steps", |b| {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("steps.mcap");
+        let mut w = McapWriter::create(&path).expect("mcap");
+        for n in 0..200 {
+            w.write(&walk(n, 500)).expect("write");
+        }
+        w.finish().expect("finish");
         b.iter(|| {
             let mut r = McapEpisodes::open(&path, ReadOptions { images: false }).expect("open");
             let mut n = 0usize;

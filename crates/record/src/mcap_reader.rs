@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use ::mcap::records::{MessageHeader, Record};
@@ -32,7 +32,7 @@ pub struct RawMessage {
 /// Streams the messages of a file in file order, stopping quietly at a torn tail.
 pub struct RawMessages {
     path: PathBuf,
-    file: BufReader<File>,
+    file: File,
     reader: LinearReader,
     topics: BTreeMap<u16, String>,
     /// Topics to read (None: all).
@@ -56,7 +56,7 @@ impl RawMessages {
         })?;
         Ok(Self {
             path: path.to_path_buf(),
-            file: BufReader::with_capacity(1 << 20, file),
+            file,
             // A killed writer leaves no footer and no end magic.
             reader: LinearReader::new_with_options(
                 LinearReaderOptions::default().with_skip_end_magic(true),
