@@ -408,7 +408,10 @@ fn analyze_summarises_an_eval_run_with_intervals() {
     let o = run(analyze, &["failures", torn.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     let t = text(&o);
-    assert!(t.contains("torn.mcap: cut short") && t.contains("byte"), "{t}");
+    assert!(
+        t.contains("torn.mcap: cut short") && t.contains("byte"),
+        "{t}"
+    );
     assert!(!t.contains("panicked"), "{t}");
     // Bad input names the flag or the file.
     for (args, needle) in [
