@@ -70,6 +70,9 @@ pub struct TrainOptions {
     /// critic learns.
     #[serde(default)]
     pub critic_warmup_steps: u64,
+    /// Passes over each rollout during imitation (0: PPO's 2).
+    #[serde(default)]
+    pub imitation_epochs: usize,
     /// Updates between checkpoints.
     pub checkpoint_every: u64,
     /// Distinct episodes a house.
@@ -102,6 +105,7 @@ impl TrainOptions {
             distance: d.distance,
             imitation_steps: 0,
             critic_warmup_steps: 0,
+            imitation_epochs: 0,
             checkpoint_every: 25,
             episodes_per_house: d.episodes_per_house,
             passes: d.passes,
@@ -386,6 +390,9 @@ impl Trainer {
     pub fn update(&mut self) -> Result<UpdateStats> {
         let o = &self.options;
         self.ppo.imitation = self.ppo.env_steps < o.imitation_steps;
+        if o.imitation_epochs > 0 {
+            self.ppo.imitation_epochs = o.imitation_epochs;
+        }
         self.ppo.critic_only =
             !self.ppo.imitation && self.ppo.env_steps < o.imitation_steps + o.critic_warmup_steps;
         let s = self.ppo.update()?;

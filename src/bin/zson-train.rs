@@ -92,6 +92,10 @@ struct Args {
     #[arg(long, default_value_t = 0)]
     critic_warmup_steps: u64,
 
+    /// Passes over each rollout during imitation (0: PPO's 2; supervised data bears more).
+    #[arg(long, default_value_t = 0)]
+    imitation_epochs: usize,
+
     /// Updates between checkpoints.
     #[arg(long, default_value_t = 25)]
     checkpoint_every: u64,
@@ -158,6 +162,7 @@ fn options(a: &Args) -> Result<TrainOptions> {
     o.distance = parse_range(&a.distance)?;
     o.imitation_steps = a.imitation_steps;
     o.critic_warmup_steps = a.critic_warmup_steps;
+    o.imitation_epochs = a.imitation_epochs;
     o.checkpoint_every = a.checkpoint_every.max(1);
     o.init = a.init.clone();
     o.resume = a.resume;

@@ -190,6 +190,8 @@ pub struct Ppo {
     /// head learns (the value loss alone, every other gradient cleared), so that PPO's first
     /// advantages come from the policy's own values, not the oracle's.
     pub critic_only: bool,
+    /// Passes over a rollout during imitation (supervised data bears more reuse than PPO's).
+    pub imitation_epochs: usize,
     seed: u64,
     device: Device,
     state: (Tensor, Tensor),
@@ -264,6 +266,7 @@ impl Ppo {
             episodes: 0,
             imitation: false,
             critic_only: false,
+            imitation_epochs: config.epochs,
             seed,
             device,
             state,
@@ -467,7 +470,12 @@ impl Ppo {
         let mut sums = [0f64; 6];
         let mut count = 0f64;
         let mb_envs = (n as usize).div_ceil(c.minibatches.max(1));
-        for _ in 0..c.epochs {
+        let epochs = if self.imitation {
+            self.imitation_epochs
+        } else {
+            c.epochs
+        };
+        for _ in 0..epochs {
             let mut order: Vec<i64> = (0..n).collect();
             rng.shuffle(&mut order);
             for chunk in order.chunks(mb_envs) {
