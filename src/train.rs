@@ -73,6 +73,9 @@ pub struct TrainOptions {
     /// Passes over each rollout during imitation (0: PPO's 2).
     #[serde(default)]
     pub imitation_epochs: usize,
+    /// DAgger's β: the share of imitation steps that follow the oracle (1: pure cloning).
+    #[serde(default = "one")]
+    pub dagger_beta: f32,
     /// Updates between checkpoints.
     pub checkpoint_every: u64,
     /// Distinct episodes a house.
@@ -106,6 +109,7 @@ impl TrainOptions {
             imitation_steps: 0,
             critic_warmup_steps: 0,
             imitation_epochs: 0,
+            dagger_beta: 1.0,
             checkpoint_every: 25,
             episodes_per_house: d.episodes_per_house,
             passes: d.passes,
@@ -166,6 +170,10 @@ impl TrainOptions {
         }
         c
     }
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 /// The trainer file's header.
@@ -393,6 +401,7 @@ impl Trainer {
         if o.imitation_epochs > 0 {
             self.ppo.imitation_epochs = o.imitation_epochs;
         }
+        self.ppo.dagger_beta = o.dagger_beta;
         self.ppo.critic_only =
             !self.ppo.imitation && self.ppo.env_steps < o.imitation_steps + o.critic_warmup_steps;
         let s = self.ppo.update()?;

@@ -103,6 +103,7 @@ fn bad_training_input_is_refused_with_the_flag_named() {
     assert!(text(&o).contains("trainer.zstr"), "{}", text(&o));
     for (flag, value, says) in [
         ("--lr", "0", "--lr 0"),
+        ("--dagger-beta", "2", "--dagger-beta 2"),
         ("--visual", "vgg", "--visual vgg"),
         ("--task", "pointnav", "--task pointnav"),
         (

@@ -96,6 +96,12 @@ struct Args {
     #[arg(long, default_value_t = 0)]
     imitation_epochs: usize,
 
+    /// DAgger's β during imitation: the share of steps on which the environments follow the
+    /// oracle; on the others they follow the policy, labelled with the oracle's action (1: pure
+    /// behaviour cloning).
+    #[arg(long, default_value_t = 1.0)]
+    dagger_beta: f32,
+
     /// Updates between checkpoints.
     #[arg(long, default_value_t = 25)]
     checkpoint_every: u64,
@@ -163,6 +169,13 @@ fn options(a: &Args) -> Result<TrainOptions> {
     o.imitation_steps = a.imitation_steps;
     o.critic_warmup_steps = a.critic_warmup_steps;
     o.imitation_epochs = a.imitation_epochs;
+    if !(0.0..=1.0).contains(&a.dagger_beta) {
+        bail!(
+            "--dagger-beta {}: expected a share from 0 to 1",
+            a.dagger_beta
+        );
+    }
+    o.dagger_beta = a.dagger_beta;
     o.checkpoint_every = a.checkpoint_every.max(1);
     o.init = a.init.clone();
     o.resume = a.resume;

@@ -192,6 +192,10 @@ pub struct Ppo {
     pub critic_only: bool,
     /// Passes over a rollout during imitation (supervised data bears more reuse than PPO's).
     pub imitation_epochs: usize,
+    /// DAgger's β during imitation: the share of steps on which the environments follow the
+    /// oracle; on the others they follow the policy, still labelled with the oracle's action,
+    /// so that the policy learns what to do in the states it reaches itself (1: pure cloning).
+    pub dagger_beta: f32,
     seed: u64,
     device: Device,
     state: (Tensor, Tensor),
@@ -204,6 +208,18 @@ pub struct Ppo {
 
 /// Finished episodes the running statistics average over.
 const RECENT: usize = 100;
+
+/// Samples an action id from log-probabilities `row` with a uniform `u` in [0, 1).
+fn sample(row: &[f32], u: f32) -> usize {
+    let mut acc = 0.0;
+    for (k, l) in row.iter().enumerate() {
+        acc += l.exp();
+        if u < acc {
+            return k;
+        }
+    }
+    row.len() - 1
+}
 
 /// The batch of observations `[N, 3, S, S]` in [0, 1] (resized to the network's side).
 pub fn frames_tensor(frames: &[&Frame], side: i64, device: Device) -> Tensor {
@@ -267,6 +283,7 @@ impl Ppo {
             imitation: false,
             critic_only: false,
             imitation_epochs: config.epochs,
+            dagger_beta: 1.0,
             seed,
             device,
             state,
@@ -354,30 +371,32 @@ impl Ppo {
             let values: Vec<f32> =
                 Vec::try_from(out.value.to_device(Device::Cpu)).unwrap_or_default();
             let mut actions = Vec::with_capacity(n);
+            let mut taken = Vec::with_capacity(n);
             let mut logp = Vec::with_capacity(n);
             let teacher = self.imitation.then(|| self.envs.oracle_actions());
             for i in 0..n {
                 let row = &logp_v[i * 4..i * 4 + 4];
                 let u = rng.f32();
                 if let Some(t) = &teacher {
+                    // The label is the oracle's; what the environment does is the oracle's on a
+                    // β share of steps and the policy's otherwise (DAgger).
                     let k = t[i].id() as usize;
                     actions.push(k as i64);
                     logp.push(row[k]);
+                    let follow_oracle = rng.f32() < self.dagger_beta;
+                    taken.push(if follow_oracle {
+                        k as i64
+                    } else {
+                        sample(row, u) as i64
+                    });
                     continue;
                 }
-                let mut acc = 0.0;
-                let mut pick = 3;
-                for (k, l) in row.iter().enumerate() {
-                    acc += l.exp();
-                    if u < acc {
-                        pick = k;
-                        break;
-                    }
-                }
+                let pick = sample(row, u);
                 actions.push(pick as i64);
+                taken.push(pick as i64);
                 logp.push(row[pick]);
             }
-            let acts: Vec<Action> = actions
+            let acts: Vec<Action> = taken
                 .iter()
                 .map(|&a| Action::from_id(a as u8).unwrap_or(Action::Stop))
                 .collect();
@@ -418,7 +437,7 @@ impl Ppo {
                     self.running_return[i] = 0.0;
                     self.running_length[i] = 0;
                 } else {
-                    self.prev[i] = actions[i];
+                    self.prev[i] = taken[i];
                 }
             }
             let keep = Tensor::from_slice(&keep)
