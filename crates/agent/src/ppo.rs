@@ -383,7 +383,9 @@ impl Ppo {
                     let k = t[i].id() as usize;
                     actions.push(k as i64);
                     logp.push(row[k]);
-                    let follow_oracle = rng.f32() < self.dagger_beta;
+                    // No draw at β = 1, so pure cloning keeps the random stream it had before
+                    // DAgger existed (and its runs repeat).
+                    let follow_oracle = self.dagger_beta >= 1.0 || rng.f32() < self.dagger_beta;
                     taken.push(if follow_oracle {
                         k as i64
                     } else {
