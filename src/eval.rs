@@ -590,10 +590,7 @@ impl Sinks {
 }
 
 fn category_of(ep: &EpisodeRecord) -> String {
-    ep.start
-        .goal_category
-        .clone()
-        .unwrap_or_else(|| ep.start.task.clone())
+    ep.start.category_or_task()
 }
 
 /// The run's goal encoder, or a clear error naming `--goal-encoder`.

@@ -252,11 +252,7 @@ pub fn episode_similarity(ep: &EpisodeRecord) -> Option<EpisodeSimilarity> {
     Some(EpisodeSimilarity {
         scene_id: ep.start.scene_id.clone(),
         episode_id: ep.start.episode_id.clone(),
-        category: ep
-            .start
-            .goal_category
-            .clone()
-            .unwrap_or_else(|| ep.start.task.clone()),
+        category: ep.start.category_or_task(),
         success,
         max_step: ep.steps.get(k).map_or(k as u32, |s| s.step),
         series,

@@ -242,11 +242,7 @@ pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
     Some(Failure {
         scene_id: ep.start.scene_id.clone(),
         episode_id: ep.start.episode_id.clone(),
-        category: ep
-            .start
-            .goal_category
-            .clone()
-            .unwrap_or_else(|| ep.start.task.clone()),
+        category: ep.start.category_or_task(),
         mode,
         flags,
         closest,

@@ -184,6 +184,16 @@ pub struct EpisodeStart {
     pub map_pixels_per_metre: f32,
 }
 
+impl EpisodeStart {
+    /// The goal category, or the task for goals without one (ImageNav): how tables group
+    /// episodes.
+    pub fn category_or_task(&self) -> String {
+        self.goal_category
+            .clone()
+            .unwrap_or_else(|| self.task.clone())
+    }
+}
+
 /// A pinhole camera.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct CameraInfo {
