@@ -88,6 +88,21 @@ impl Policy for OraclePolicy {
     }
 }
 
+/// The index drawn by inverse transform from `probs` with a uniform `u` in [0, 1): the first
+/// whose running sum exceeds `u`, the last when rounding leaves the sum below it.
+pub fn sample_index(probs: impl IntoIterator<Item = f32>, u: f32) -> usize {
+    let mut acc = 0.0;
+    let mut last = 0;
+    for (i, p) in probs.into_iter().enumerate() {
+        acc += p;
+        if u < acc {
+            return i;
+        }
+        last = i;
+    }
+    last
+}
+
 /// The agents `--agent` accepts now.
 pub const AGENTS: [&str; 3] = ["random", "oracle", "frontier"];
 

@@ -16,12 +16,12 @@ use std::collections::VecDeque;
 
 use tch::{Device, IndexOp, Kind, Tensor, nn};
 use zson_sim::motion::Action;
-use zson_sim::render::Frame;
 use zson_sim::rng::{Rng, seed_for};
 
 use crate::adam::{Adam, AdamConfig};
 use crate::augment::Augment;
-use crate::semnav::{START_TOKEN, SemNavNet};
+use crate::policy::sample_index;
+use crate::semnav::{START_TOKEN, SemNavNet, frames_tensor};
 use crate::vecenv::{VecEnv, VecEnvError};
 
 /// The actor's initial STOP bias for a fresh network: STOP starts at about 1% (e^-3 against
@@ -209,38 +209,6 @@ pub struct Ppo {
 /// Finished episodes the running statistics average over.
 const RECENT: usize = 100;
 
-/// Samples an action id from log-probabilities `row` with a uniform `u` in [0, 1).
-fn sample(row: &[f32], u: f32) -> usize {
-    let mut acc = 0.0;
-    for (k, l) in row.iter().enumerate() {
-        acc += l.exp();
-        if u < acc {
-            return k;
-        }
-    }
-    row.len() - 1
-}
-
-/// The batch of observations `[N, 3, S, S]` in [0, 1] (resized to the network's side).
-pub fn frames_tensor(frames: &[&Frame], side: i64, device: Device) -> Tensor {
-    let (h, w) = (frames[0].height as i64, frames[0].width as i64);
-    let mut bytes = Vec::with_capacity(frames.len() * (h * w * 3) as usize);
-    for f in frames {
-        bytes.extend_from_slice(&f.rgb);
-    }
-    let t = Tensor::from_slice(&bytes)
-        .view([frames.len() as i64, h, w, 3])
-        .to_device(device)
-        .permute([0, 3, 1, 2])
-        .to_kind(Kind::Float)
-        / 255.0;
-    if h != side || w != side {
-        t.upsample_bilinear2d([side, side], false, None, None)
-    } else {
-        t
-    }
-}
-
 fn rows_tensor(rows: &[&[f32]], width: i64, device: Device) -> Tensor {
     let mut v = Vec::with_capacity(rows.len() * width as usize);
     for r in rows {
@@ -389,11 +357,11 @@ impl Ppo {
                     taken.push(if follow_oracle {
                         k as i64
                     } else {
-                        sample(row, u) as i64
+                        sample_index(row.iter().map(|l| l.exp()), u) as i64
                     });
                     continue;
                 }
-                let pick = sample(row, u);
+                let pick = sample_index(row.iter().map(|l| l.exp()), u);
                 actions.push(pick as i64);
                 taken.push(pick as i64);
                 logp.push(row[pick]);

@@ -514,20 +514,30 @@ pub fn load_checkpoint(
     Ok((config, vs, net))
 }
 
-/// The observation as the network takes it: `[1, 3, S, S]` in [0, 1].
-pub fn observation_tensor(frame: &Frame, side: i64, device: Device) -> Tensor {
-    let t = Tensor::from_slice(&frame.rgb)
-        .view([frame.height as i64, frame.width as i64, 3])
-        .permute([2, 0, 1])
-        .unsqueeze(0)
+/// A batch of observations as the network takes it: `[N, 3, S, S]` in [0, 1], resized to the
+/// network's side `S`.
+pub fn frames_tensor(frames: &[&Frame], side: i64, device: Device) -> Tensor {
+    let (h, w) = (frames[0].height as i64, frames[0].width as i64);
+    let mut bytes = Vec::with_capacity(frames.len() * (h * w * 3) as usize);
+    for f in frames {
+        bytes.extend_from_slice(&f.rgb);
+    }
+    let t = Tensor::from_slice(&bytes)
+        .view([frames.len() as i64, h, w, 3])
+        .to_device(device)
+        .permute([0, 3, 1, 2])
         .to_kind(Kind::Float)
         / 255.0;
-    let t = if frame.height as i64 != side || frame.width as i64 != side {
+    if h != side || w != side {
         t.upsample_bilinear2d([side, side], false, None, None)
     } else {
         t
-    };
-    t.to_device(device)
+    }
+}
+
+/// One observation as the network takes it: `[1, 3, S, S]` in [0, 1].
+pub fn observation_tensor(frame: &Frame, side: i64, device: Device) -> Tensor {
+    frames_tensor(&[frame], side, device)
 }
 
 /// The SemanticNav agent: a network (from a checkpoint), its goal encoder, and the episode's
@@ -662,17 +672,7 @@ impl Policy for SemNavPolicy {
                 .unwrap_or(0)
         } else {
             // Sampled from the policy with the episode's own generator: deterministic.
-            let u = self.rng.f32();
-            let mut acc = 0.0;
-            let mut pick = 3;
-            for (i, q) in probs.iter().enumerate() {
-                acc += q;
-                if u < acc {
-                    pick = i;
-                    break;
-                }
-            }
-            pick
+            crate::policy::sample_index(probs, self.rng.f32())
         };
         self.prev = id as i64;
         self.state = Some(out.state);

@@ -328,11 +328,11 @@ impl Slot {
                 message: "stepped before a house was loaded".into(),
             });
         };
-        let scene = house.env.geometry().scene.id.clone();
-        let r = house
-            .env
-            .step(action)
-            .map_err(|e| house_error(&scene, &e))?;
+        // The scene id is read only on failure: no allocation a step.
+        let r = match house.env.step(action) {
+            Ok(r) => r,
+            Err(e) => return Err(house_error(&house.env.geometry().scene.id, &e)),
+        };
         let t = Transition {
             reward: r.reward,
             done: r.done,
