@@ -44,6 +44,34 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
     // Four updates straight; two, then two more after a resume. Imitation for the first two.
     let o = train(&a, 4 * 256, &["--imitation-steps", "512"]);
     assert!(o.status.success(), "{}", text(&o));
+    // The program makes libtorch's OpenMP threads sleep even when nothing set it (the test
+    // runner's environment has it from .cargo/config.toml, so run once without it), and with
+    // no terminal it logs a line per checkpoint instead of the hidden bar.
+    let bare = std::process::Command::new(TRAIN)
+        .args([
+            "--out",
+            dir.path().join("bare").to_str().unwrap(),
+            "--steps",
+            "256",
+        ])
+        .args([
+            "--envs",
+            "4",
+            "--houses",
+            "2",
+            "--max-steps",
+            "40",
+            "--image-size",
+            "40",
+        ])
+        .args(["--checkpoint-every", "1", "--distance", "1.5-4"])
+        .env_remove("OMP_WAIT_POLICY")
+        .output()
+        .unwrap();
+    let log = text(&bare);
+    assert!(bare.status.success(), "{log}");
+    assert!(log.contains("OpenMP wait PASSIVE"), "{log}");
+    assert!(log.contains("zson-train: update 1 at 256 steps"), "{log}");
     let o = train(&b, 2 * 256, &["--imitation-steps", "512"]);
     assert!(o.status.success(), "{}", text(&o));
     let o = train(&b, 4 * 256, &["--imitation-steps", "512", "--resume"]);

@@ -270,6 +270,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
 }
 
 fn main() -> ExitCode {
+    zson_agent::device::passive_omp_wait();
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,

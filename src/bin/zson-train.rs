@@ -200,6 +200,7 @@ fn parse_range(s: &str) -> Result<(f32, f32)> {
 }
 
 fn main() -> ExitCode {
+    zson_agent::device::passive_omp_wait();
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
@@ -212,7 +213,11 @@ fn main() -> ExitCode {
 
 fn run(args: &Args) -> Result<()> {
     let opts = options(args)?;
-    eprintln!("zson-train: preparing {} environments", opts.envs);
+    eprintln!(
+        "zson-train: {}; preparing {} environments",
+        zson_agent::device::describe(),
+        opts.envs
+    );
     let mut t = Trainer::start(opts)?;
     let bar = ProgressBar::new(t.options.steps);
     bar.set_style(
@@ -228,13 +233,21 @@ fn run(args: &Args) -> Result<()> {
         let s = t.update()?;
         bar.set_position(s.env_steps);
         let sps = (s.env_steps - first) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-        bar.set_message(format!(
+        let msg = format!(
             "{sps:.0} steps/s  return {:.2}  success {:.1}%  SPL {:.3}  len {:.0}",
             s.mean_return,
             100.0 * s.success,
             s.spl,
             s.episode_length
-        ));
+        );
+        // Without a terminal (nohup, CI logs) the bar is hidden: a line per checkpoint instead.
+        if bar.is_hidden() && t.ppo.updates.is_multiple_of(t.options.checkpoint_every) {
+            eprintln!(
+                "zson-train: update {} at {} steps: {msg}",
+                t.ppo.updates, s.env_steps
+            );
+        }
+        bar.set_message(msg);
     }
     bar.finish();
     println!(
