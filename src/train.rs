@@ -156,6 +156,7 @@ impl TrainOptions {
             categories: Category::HM3D.to_vec(),
             seed: self.seed,
             obs_embedding: self.network.obs_embedding,
+            patches: self.network.patches.max(0) as usize,
             goal_cache: Some(self.out.join("goal_cache")),
             ..TrainSetup::imagenav_default(self.seed)
         })

@@ -61,6 +61,12 @@ struct Args {
     #[arg(long)]
     no_obs_embedding: bool,
 
+    /// With the observation embedding: the side of the grid of patches whose similarities to the
+    /// goal go in too, so the policy sees where in the view the goal is (0: none, as in networks
+    /// trained before this input existed).
+    #[arg(long, default_value_t = 3)]
+    patches: i64,
+
     /// Turn off colour-jitter and random-translation augmentation.
     #[arg(long)]
     no_augment: bool,
@@ -161,6 +167,10 @@ fn options(a: &Args) -> Result<TrainOptions> {
     o.network.visual = visual_encoder(&a.visual)?;
     o.network.image_size = a.image_size;
     o.network.obs_embedding = !a.no_obs_embedding;
+    if !(0..=8).contains(&a.patches) {
+        bail!("--patches {}: expected 0 to 8", a.patches);
+    }
+    o.network.patches = if a.no_obs_embedding { 0 } else { a.patches };
     o.augment = !a.no_augment;
     o.lr = a.lr;
     o.entropy_coef = a.entropy_coef;

@@ -90,6 +90,77 @@ pub fn embed_goal(
     }
 }
 
+/// The goal encoder's cosine similarity to `goal` of each of the `k`×`k` patches of a view, row
+/// by row from the top left (CoW's goal localisation, and the SemanticNav policy's clue to where
+/// in the view the goal is). Patches are `width / k` × `height / k` pixels.
+pub fn patch_similarities(
+    encoder: &dyn GoalEncoder,
+    view: View<'_>,
+    goal: &[f32],
+    k: usize,
+) -> Result<Vec<f32>, EncoderError> {
+    let frame = view.frame;
+    let (pw, ph) = (frame.width / k.max(1), frame.height / k.max(1));
+    let mut out = Vec::with_capacity(k * k);
+    for py in 0..k {
+        for px in 0..k {
+            let patch = sub_frame(frame, px * pw, py * ph, pw, ph);
+            let v = encoder.embed_view(View {
+                frame: &patch,
+                geometry: view.geometry,
+            })?;
+            out.push(similarity(&v, goal));
+        }
+    }
+    Ok(out)
+}
+
+/// How much the SemanticNav policy's patch similarities are scaled after centring.
+pub const PATCH_SCALE: f32 = 10.0;
+
+/// What the SemanticNav policy takes from the goal encoder about an observation (EmbCLIP's
+/// input): the view's embedding, then (with `patches` > 0) the `patches`² patch similarities to
+/// the goal, centred on their mean and scaled by [`PATCH_SCALE`]. Centring keeps only *where* the
+/// view resembles the goal most, which survives the change from image goals (training) to text
+/// goals (zero-shot evaluation), whose cosines sit far lower (the modality gap).
+pub fn observation_features(
+    encoder: &dyn GoalEncoder,
+    view: View<'_>,
+    goal: &[f32],
+    patches: usize,
+) -> Result<Vec<f32>, EncoderError> {
+    let mut out = encoder.embed_view(view)?;
+    if patches > 0 {
+        let sims = patch_similarities(encoder, view, goal, patches)?;
+        let mean = sims.iter().sum::<f32>() / sims.len() as f32;
+        out.extend(sims.iter().map(|s| (s - mean) * PATCH_SCALE));
+    }
+    Ok(out)
+}
+
+/// The `w`×`h` patch of `frame` at (`x0`, `y0`), with whichever outputs the frame has.
+pub fn sub_frame(frame: &Frame, x0: usize, y0: usize, w: usize, h: usize) -> Frame {
+    let fw = frame.width;
+    let mut out = Frame {
+        width: w,
+        height: h,
+        ..Default::default()
+    };
+    for y in y0..y0 + h {
+        let (a, b) = (y * fw + x0, y * fw + x0 + w);
+        if frame.semantic.len() == frame.width * frame.height {
+            out.semantic.extend_from_slice(&frame.semantic[a..b]);
+        }
+        if frame.depth.len() == frame.width * frame.height {
+            out.depth.extend_from_slice(&frame.depth[a..b]);
+        }
+        if frame.rgb.len() == frame.width * frame.height * 3 {
+            out.rgb.extend_from_slice(&frame.rgb[a * 3..b * 3]);
+        }
+    }
+    out
+}
+
 /// Cosine similarity of two L2-normalised embeddings.
 pub fn similarity(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()

@@ -16,7 +16,7 @@ use zson_sim::render::{Frame, Outputs};
 use zson_sim::task::{Env, Episode, Goal, Observation};
 
 use crate::concept::{ConceptEncoder, ConceptParams};
-use crate::encoder::{GoalEncoder, View, similarity};
+use crate::encoder::{GoalEncoder, View, patch_similarities};
 use crate::policy::{Decision, Policy};
 
 /// The frontier agent's parameters.
@@ -294,20 +294,16 @@ impl FrontierPolicy {
         if pw == 0 || ph == 0 || frame.depth.len() != w * h {
             return None;
         }
+        let view = View {
+            frame,
+            geometry: env.geometry(),
+        };
+        let sims = patch_similarities(self.encoder.as_ref(), view, goal, k).ok()?;
         let mut best: Option<(f32, usize, usize)> = None;
-        for py in 0..k {
-            for px in 0..k {
-                let patch = sub_frame(frame, px * pw, py * ph, pw, ph);
-                let Ok(v) = self.encoder.embed_view(View {
-                    frame: &patch,
-                    geometry: env.geometry(),
-                }) else {
-                    continue;
-                };
-                let s = similarity(&v, goal);
-                if s >= self.params.threshold && best.is_none_or(|(b, _, _)| s > b) {
-                    best = Some((s, px * pw + pw / 2, py * ph + ph / 2));
-                }
+        for (i, &s) in sims.iter().enumerate() {
+            let (px, py) = (i % k, i / k);
+            if s >= self.params.threshold && best.is_none_or(|(b, _, _)| s > b) {
+                best = Some((s, px * pw + pw / 2, py * ph + ph / 2));
             }
         }
         let (_, u, v) = best?;
@@ -357,29 +353,6 @@ fn turn_or_go(pos: Vec2, heading: f32, to: Vec2) -> Action {
     } else {
         Action::MoveForward
     }
-}
-
-/// The `w`×`h` patch of `frame` at (`x0`, `y0`), with whichever outputs the frame has.
-fn sub_frame(frame: &Frame, x0: usize, y0: usize, w: usize, h: usize) -> Frame {
-    let fw = frame.width;
-    let mut out = Frame {
-        width: w,
-        height: h,
-        ..Default::default()
-    };
-    for y in y0..y0 + h {
-        let (a, b) = (y * fw + x0, y * fw + x0 + w);
-        if frame.semantic.len() == frame.width * frame.height {
-            out.semantic.extend_from_slice(&frame.semantic[a..b]);
-        }
-        if frame.depth.len() == frame.width * frame.height {
-            out.depth.extend_from_slice(&frame.depth[a..b]);
-        }
-        if frame.rgb.len() == frame.width * frame.height * 3 {
-            out.rgb.extend_from_slice(&frame.rgb[a * 3..b * 3]);
-        }
-    }
-    out
 }
 
 impl Policy for FrontierPolicy {

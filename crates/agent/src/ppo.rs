@@ -305,7 +305,7 @@ impl Ppo {
         let goal = rows_tensor(&self.envs.goals(), c.goal_dim, self.device);
         let emb = c
             .obs_embedding
-            .then(|| rows_tensor(&self.envs.obs_embeddings(), c.goal_dim, self.device));
+            .then(|| rows_tensor(&self.envs.obs_embeddings(), c.obs_width(), self.device));
         (x, goal, emb)
     }
 

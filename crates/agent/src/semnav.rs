@@ -22,7 +22,7 @@ use zson_sim::render::{Frame, Outputs};
 use zson_sim::rng::Rng;
 use zson_sim::task::{Env, Episode, Observation};
 
-use crate::encoder::{GoalEncoder, View, embed_goal};
+use crate::encoder::{GoalEncoder, View, embed_goal, observation_features};
 use crate::policy::{Decision, Policy};
 
 /// The visual encoders of the design.
@@ -66,6 +66,11 @@ pub struct SemNavConfig {
     /// the visual features (projected like the goal), with its cosine similarity to the goal.
     #[serde(default)]
     pub obs_embedding: bool,
+    /// With `obs_embedding`: the view is also split into `patches`×`patches` and each patch's
+    /// similarity to the goal goes in (centred; see `encoder::observation_features`), so the
+    /// policy sees where in the view the goal is (0: off, as in older checkpoints).
+    #[serde(default)]
+    pub patches: i64,
 }
 
 impl SemNavConfig {
@@ -82,17 +87,19 @@ impl SemNavConfig {
             layers: 2,
             goal_proj: 0,
             obs_embedding: false,
+            patches: 0,
         }
     }
 
     /// The network `zson-train` trains on a CPU by default: the small CNN at 64×64, the goal
-    /// and (EmbCLIP) observation embeddings projected to 128, the paper's 2×512 LSTM. About
-    /// 5 M parameters, a 20 MB checkpoint.
+    /// and (EmbCLIP) observation embeddings projected to 128 with 3×3 patch similarities, the
+    /// paper's 2×512 LSTM. About 5.7 M parameters, a 22.6 MB checkpoint.
     pub fn cpu(goal_dim: i64, goal_encoder: &str) -> Self {
         Self {
             image_size: 64,
             goal_proj: 128,
             obs_embedding: true,
+            patches: 3,
             ..Self::small(goal_dim, goal_encoder)
         }
     }
@@ -106,10 +113,29 @@ impl SemNavConfig {
         }
     }
 
+    /// Patch similarities that go in (`patches`², 0 without the observation embedding).
+    pub fn patch_count(&self) -> i64 {
+        if self.obs_embedding {
+            self.patches * self.patches
+        } else {
+            0
+        }
+    }
+
+    /// Width of the observation features the network takes beside the image (the goal
+    /// encoder's embedding of the view, then the patch similarities); 0 without them.
+    pub fn obs_width(&self) -> i64 {
+        if self.obs_embedding {
+            self.goal_dim + self.patch_count()
+        } else {
+            0
+        }
+    }
+
     /// Width of the LSTM's input.
     pub fn lstm_input(&self) -> i64 {
         let obs = if self.obs_embedding {
-            self.goal_width() + 1
+            self.goal_width() + 1 + self.patch_count()
         } else {
             0
         };
@@ -406,13 +432,21 @@ impl SemNavNet {
         };
         let mut parts = vec![self.visual.forward(rgb), project(&self.goal_proj, goal)];
         if self.config.obs_embedding {
+            let c = &self.config;
             let o = match obs_embedding {
                 Some(o) => o.shallow_clone(),
-                None => goal.zeros_like(),
+                None => Tensor::zeros(
+                    [goal.size()[0], c.obs_width()],
+                    (Kind::Float, goal.device()),
+                ),
             };
-            let cosine = (&o * goal).sum_dim_intlist(1, true, Kind::Float);
-            parts.push(project(&self.obs_proj, &o));
+            let emb = o.narrow(1, 0, c.goal_dim);
+            let cosine = (&emb * goal).sum_dim_intlist(1, true, Kind::Float);
+            parts.push(project(&self.obs_proj, &emb));
             parts.push(cosine);
+            if c.patch_count() > 0 {
+                parts.push(o.narrow(1, c.goal_dim, c.patch_count()));
+            }
         }
         parts.push(self.action.forward(prev_action));
         Tensor::cat(&parts, 1)
@@ -551,6 +585,8 @@ pub struct SemNavPolicy {
     state: Option<nn::LSTMState>,
     prev: i64,
     goal: Option<Tensor>,
+    /// The goal's embedding as numbers, for the patch similarities.
+    goal_vec: Vec<f32>,
     episode: Option<Episode>,
     rng: Rng,
 }
@@ -593,6 +629,7 @@ impl SemNavPolicy {
             state: None,
             prev: START_TOKEN,
             goal: None,
+            goal_vec: Vec::new(),
             episode: None,
             rng: Rng::new(0),
         }
@@ -635,8 +672,12 @@ impl Policy for SemNavPolicy {
 
     fn act(&mut self, obs: &Observation, env: &Env) -> Decision {
         if self.goal.is_none() {
-            let g = self.goal_embedding(env);
-            self.goal = Some(Tensor::from_slice(&g).view([1, -1]).to_device(self.device));
+            self.goal_vec = self.goal_embedding(env);
+            self.goal = Some(
+                Tensor::from_slice(&self.goal_vec)
+                    .view([1, -1])
+                    .to_device(self.device),
+            );
         }
         let (Some(goal), Some(state)) = (&self.goal, &self.state) else {
             return Decision {
@@ -648,13 +689,17 @@ impl Policy for SemNavPolicy {
         let x = observation_tensor(&obs.frame, self.net.config.image_size, self.device);
         let prev = Tensor::from_slice(&[self.prev]).to_device(self.device);
         let obs_emb = if self.net.config.obs_embedding {
-            let e = self
-                .encoder
-                .embed_view(View {
+            let c = &self.net.config;
+            let e = observation_features(
+                self.encoder.as_ref(),
+                View {
                     frame: &obs.frame,
                     geometry: env.geometry(),
-                })
-                .unwrap_or_else(|_| vec![0.0; self.net.config.goal_dim as usize]);
+                },
+                &self.goal_vec,
+                c.patches as usize,
+            )
+            .unwrap_or_else(|_| vec![0.0; c.obs_width() as usize]);
             Some(Tensor::from_slice(&e).view([1, -1]).to_device(self.device))
         } else {
             None
@@ -809,10 +854,44 @@ mod tests {
     }
 
     #[test]
+    fn patch_similarities_reach_the_lstm_input() {
+        tch::manual_seed(4);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let c = SemNavConfig::cpu(16, "concept");
+        assert_eq!(c.obs_width(), 16 + 9);
+        let net = SemNavNet::new(&vs.root(), c.clone()).unwrap();
+        let x = Tensor::rand([1, 3, 64, 64], (Kind::Float, Device::Cpu));
+        let g = Tensor::rand([1, 16], (Kind::Float, Device::Cpu));
+        let a = Tensor::from_slice(&[START_TOKEN]);
+        let plain = Tensor::zeros([1, 25], (Kind::Float, Device::Cpu));
+        let patched = plain.copy();
+        let _ = patched.narrow(1, 16, 9).fill_(1.0);
+        let f1 = net.features(&x, &g, &a, Some(&plain));
+        let f2 = net.features(&x, &g, &a, Some(&patched));
+        assert_eq!(f1.size(), vec![1, c.lstm_input()]);
+        let diff: Vec<f32> = Vec::try_from((f2 - f1).abs().flatten(0, -1)).unwrap();
+        let changed: Vec<usize> = (0..diff.len()).filter(|&i| diff[i] > 0.0).collect();
+        // Exactly the nine patch inputs, which sit before the previous-action embedding.
+        let end = (c.lstm_input() - c.action_dim) as usize;
+        assert_eq!(changed, (end - 9..end).collect::<Vec<_>>());
+    }
+
+    #[test]
     fn the_policy_acts_with_probabilities_and_is_seeded() {
+        for config in [
+            SemNavConfig::small(1024, "concept"),
+            SemNavConfig::cpu(1024, "concept"),
+        ] {
+            policy_acts_with_probabilities_and_is_seeded(config);
+        }
+    }
+
+    fn policy_acts_with_probabilities_and_is_seeded(config: SemNavConfig) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("p.zsonckpt");
-        let (vs, net) = build(1024);
+        tch::manual_seed(3);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = SemNavNet::new(&vs.root(), config).unwrap();
         save_checkpoint(&path, &net.config, &vs).unwrap();
         let geo = Arc::new(
             SceneGeometry::new(SceneGenerator::new().split_scene(Split::Val, 0).unwrap()).unwrap(),

@@ -22,7 +22,7 @@ use zson_sim::reward::RewardKind;
 use zson_sim::rng::{Rng, seed_for};
 use zson_sim::task::{Env, Episode, Goal};
 
-use crate::encoder::{EncoderError, GoalEncoder, View};
+use crate::encoder::{EncoderError, GoalEncoder, View, observation_features};
 use crate::goal_cache::{GoalCache, GoalCacheError};
 
 /// What the training environments run.
@@ -53,6 +53,9 @@ pub struct TrainSetup {
     pub seed: u64,
     /// Whether each step needs the goal encoder's embedding of the observation (EmbCLIP).
     pub obs_embedding: bool,
+    /// With `obs_embedding`: the side of the grid of patch similarities that follows the
+    /// embedding (`encoder::observation_features`; 0: none).
+    pub patches: usize,
     /// Directory of per-house goal-embedding caches (ImageNav): read when present, written when
     /// computed, so that goal views are embedded once.
     pub goal_cache: Option<PathBuf>,
@@ -85,6 +88,7 @@ impl TrainSetup {
             categories: Vec::new(),
             seed,
             obs_embedding: true,
+            patches: 3,
             goal_cache: None,
         }
     }
@@ -306,10 +310,15 @@ impl Slot {
         if setup.obs_embedding
             && let Some((_, house)) = &self.house
         {
-            self.obs_embedding = encoder.embed_view(View {
-                frame: &self.frame,
-                geometry: house.env.geometry(),
-            })?;
+            self.obs_embedding = observation_features(
+                encoder,
+                View {
+                    frame: &self.frame,
+                    geometry: house.env.geometry(),
+                },
+                &self.goal,
+                setup.patches,
+            )?;
         }
         Ok(())
     }
@@ -487,6 +496,7 @@ mod tests {
             categories: Vec::new(),
             seed: 1,
             obs_embedding,
+            patches: 3,
             goal_cache: None,
         }
     }
@@ -497,7 +507,11 @@ mod tests {
         let mut v = VecEnv::new(setup(true), enc.clone(), &[0, 0]).unwrap();
         assert_eq!(v.len(), 2);
         assert_eq!(v.goals()[0].len(), enc.dim());
-        assert_eq!(v.obs_embeddings()[1].len(), enc.dim());
+        // The view's embedding, then its 3×3 patch similarities, centred.
+        let feats = v.obs_embeddings()[1];
+        assert_eq!(feats.len(), enc.dim() + 9);
+        let centred: f32 = feats[enc.dim()..].iter().sum();
+        assert!(centred.abs() < 1e-3, "patch similarities sum to {centred}");
         let mut dones = 0;
         for _ in 0..45 {
             let t = v.step(&[Action::MoveForward, Action::TurnLeft]).unwrap();
