@@ -309,3 +309,128 @@ pub fn triage_report(mcaps: &[PathBuf], out: &Path) -> Result<[PathBuf; 2]> {
     }
     Ok(triage::write_report(out, &entries, episodes)?)
 }
+
+/// The training curves `zson-analyze curves` draws: (CSV column, title, y axis).
+pub const CURVE_PLOTS: [(&str, &str, &str); 5] = [
+    (
+        "success",
+        "Success of the training episodes",
+        "success (last 100 episodes)",
+    ),
+    (
+        "spl",
+        "SPL of the training episodes",
+        "SPL (last 100 episodes)",
+    ),
+    (
+        "episode_length",
+        "Length of the training episodes",
+        "steps (last 100 episodes)",
+    ),
+    (
+        "policy_loss",
+        "Policy loss (cross-entropy while imitating)",
+        "loss",
+    ),
+    ("mean_return", "Return of the training episodes", "return"),
+];
+
+/// One run's curves as `zson-train` writes them: the named columns of `curves.csv`, by row.
+pub fn read_curves(path: &Path) -> Result<BTreeMap<String, Vec<f64>>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .with_context(|| {
+            format!(
+                "{}: empty, expected zson-train's curves.csv",
+                path.display()
+            )
+        })?
+        .split(',')
+        .collect();
+    for want in ["env_steps", "success"] {
+        if !header.contains(&want) {
+            bail!(
+                "{}: no `{want}` column; expected zson-train's curves.csv (columns {})",
+                path.display(),
+                crate::train::CURVE_COLUMNS.join(",")
+            );
+        }
+    }
+    let mut cols: BTreeMap<String, Vec<f64>> =
+        header.iter().map(|h| (h.to_string(), Vec::new())).collect();
+    for (n, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.len() != header.len() {
+            bail!(
+                "{} line {}: {} cells, expected {}",
+                path.display(),
+                n + 2,
+                cells.len(),
+                header.len()
+            );
+        }
+        for (h, c) in header.iter().zip(cells) {
+            let v: f64 = c.trim().parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "{} line {}: `{c}` in {h} is not a number",
+                    path.display(),
+                    n + 2
+                )
+            })?;
+            if let Some(col) = cols.get_mut(*h) {
+                col.push(v);
+            }
+        }
+    }
+    Ok(cols)
+}
+
+/// Draws the [`CURVE_PLOTS`] of `runs` (label, curves.csv) against environment steps, one line
+/// per run, into `out` as `curves_<column>.png` and `.svg`; returns the files. With `chain`, the
+/// runs are stages that followed one another (each `--init` from the one before), so each
+/// starts on the x axis where the one before ended.
+pub fn training_curves(
+    runs: &[(String, PathBuf)],
+    out: &Path,
+    chain: bool,
+) -> Result<Vec<PathBuf>> {
+    let mut read: Vec<(String, BTreeMap<String, Vec<f64>>)> = runs
+        .iter()
+        .map(|(label, p)| Ok((label.clone(), read_curves(p)?)))
+        .collect::<Result<_>>()?;
+    if chain {
+        let mut offset = 0.0;
+        for (_, cols) in &mut read {
+            if let Some(xs) = cols.get_mut("env_steps") {
+                xs.iter_mut().for_each(|x| *x += offset);
+                offset = xs.last().copied().unwrap_or(offset);
+            }
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("--out {}", out.display()))?;
+    let mut files = Vec::new();
+    for (column, title, y_label) in CURVE_PLOTS {
+        let series = read
+            .iter()
+            .filter_map(|(label, cols)| {
+                let ys = cols.get(column)?;
+                let xs = &cols["env_steps"];
+                Some((
+                    label.clone(),
+                    xs.iter().copied().zip(ys.iter().copied()).collect(),
+                ))
+            })
+            .collect();
+        let lines = plot::Lines {
+            title: title.to_string(),
+            x_label: "environment steps".into(),
+            y_label: y_label.to_string(),
+            series,
+        };
+        files.extend(plot::lines(&out.join(format!("curves_{column}")), &lines)?);
+    }
+    Ok(files)
+}

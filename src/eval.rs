@@ -601,13 +601,24 @@ pub fn make_encoder(opts: &EvalOptions) -> Result<Option<Box<dyn GoalEncoder>>> 
         .transpose()
 }
 
+/// The `semnav` checkpoint shipped in the repository (trained by `zson-train` on ImageNav with
+/// the concept encoder; the README's "Training" gives the commands), used when `--checkpoint`
+/// is not given.
+pub fn default_checkpoint() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/semnav.zsck")
+}
+
 /// The agent for a worker, or a clear error naming `--agent` or `--checkpoint`.
 pub fn make_agent(opts: &EvalOptions) -> Result<Box<dyn Policy>> {
     let name = opts.agent.as_str();
     if name == "semnav" {
-        let Some(ckpt) = &opts.checkpoint else {
-            bail!("--agent semnav needs --checkpoint PATH (a zson-train checkpoint)");
-        };
+        let ckpt = &opts.checkpoint.clone().unwrap_or_else(default_checkpoint);
+        if !ckpt.is_file() {
+            bail!(
+                "--agent semnav: no checkpoint at {} (pass --checkpoint PATH, a zson-train checkpoint)",
+                ckpt.display()
+            );
+        }
         let enc_name = opts.goal_encoder.as_deref().unwrap_or("concept");
         let enc =
             encoder::by_name(enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?;

@@ -84,7 +84,6 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
     let small = dir.path().join("small.zsonckpt");
     checkpoint(&small, 16);
     for (args, needle) in [
-        (vec!["--agent", "semnav"], "--checkpoint".to_string()),
         (
             vec!["--agent", "semnav", "--checkpoint", small.to_str().unwrap()],
             "small.zsonckpt".to_string(),
@@ -109,4 +108,22 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
         );
         assert!(!out.join("episodes.parquet").exists());
     }
+}
+
+#[test]
+fn semnav_without_a_checkpoint_runs_the_shipped_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
+        .args(["--agent", "semnav", "--episodes", "1", "--max-steps", "20"])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
+    let text = summary.to_string();
+    assert!(text.contains("checkpoints/semnav.zsck"), "{text}");
+    let rows = read_table(&dir.path().join("episodes.parquet")).unwrap();
+    assert_eq!(rows.len(), 1);
 }

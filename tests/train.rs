@@ -8,12 +8,19 @@ use zson_record::tools::PythonEnv;
 
 const TRAIN: &str = env!("CARGO_BIN_EXE_zson-train");
 const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
+const ANALYZE: &str = env!("CARGO_BIN_EXE_zson-analyze");
 
 mod common;
 use common::{run, text};
 
 /// A tiny run: 4 environments in 2 houses (the paper's 64-step rollouts: 256 steps an update).
 fn train(out: &Path, steps: u64, extra: &[&str]) -> Output {
+    train_command(out, steps, extra)
+        .output()
+        .expect("the binary runs")
+}
+
+fn train_command(out: &Path, steps: u64, extra: &[&str]) -> std::process::Command {
     let steps = steps.to_string();
     let mut args = vec![
         "--out",
@@ -34,7 +41,9 @@ fn train(out: &Path, steps: u64, extra: &[&str]) -> Output {
         "1.5-4",
     ];
     args.extend_from_slice(extra);
-    run(TRAIN, &args)
+    let mut c = std::process::Command::new(TRAIN);
+    c.args(&args);
+    c
 }
 
 #[test]
@@ -47,31 +56,14 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
     // The program makes libtorch's OpenMP threads sleep even when nothing set it (the test
     // runner's environment has it from .cargo/config.toml, so run once without it), and with
     // no terminal it logs a line per checkpoint instead of the hidden bar.
-    let bare = std::process::Command::new(TRAIN)
-        .args([
-            "--out",
-            dir.path().join("bare").to_str().unwrap(),
-            "--steps",
-            "256",
-        ])
-        .args([
-            "--envs",
-            "4",
-            "--houses",
-            "2",
-            "--max-steps",
-            "40",
-            "--image-size",
-            "40",
-        ])
-        .args(["--checkpoint-every", "1", "--distance", "1.5-4"])
+    let bare = train_command(&dir.path().join("bare"), 2 * 256, &[])
         .env_remove("OMP_WAIT_POLICY")
         .output()
         .unwrap();
     let log = text(&bare);
     assert!(bare.status.success(), "{log}");
     assert!(log.contains("OpenMP wait PASSIVE"), "{log}");
-    assert!(log.contains("zson-train: update 1 at 256 steps"), "{log}");
+    assert!(log.contains("zson-train: update 2 at 512 steps"), "{log}");
     let o = train(&b, 2 * 256, &["--imitation-steps", "512"]);
     assert!(o.status.success(), "{}", text(&o));
     let o = train(&b, 4 * 256, &["--imitation-steps", "512", "--resume"]);
@@ -100,6 +92,32 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
     cmd.args(["rrd", "verify"]).arg(a.join("curves.rrd"));
     let (ok, out, err) = PythonEnv::run(cmd, "rerun").expect("rerun runs");
     assert!(ok, "rerun rrd verify: {out}\n{err}");
+
+    // zson-analyze draws them, the two runs as stages one after the other.
+    let plots = dir.path().join("plots");
+    let o = run(
+        ANALYZE,
+        &[
+            "curves",
+            a.to_str().unwrap(),
+            b.join("curves.csv").to_str().unwrap(),
+            "--chain",
+            "--out",
+            plots.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let svg = std::fs::read_to_string(plots.join("curves_success.svg")).unwrap();
+    // plotters writes each text on a line of its own.
+    let texts: Vec<&str> = svg.lines().map(str::trim).collect();
+    assert!(
+        texts.contains(&"environment steps") && texts.contains(&"b"),
+        "{svg:.300}"
+    );
+    // Chained, the second run ends at 1024 + 1024 steps: the x axis goes past 1024.
+    let ticks: Vec<f64> = texts.iter().filter_map(|t| t.parse().ok()).collect();
+    assert!(ticks.iter().any(|&t| t > 1024.0), "x ticks {ticks:?}");
+    assert!(plots.join("curves_policy_loss.png").is_file());
 
     // The checkpoint is an agent for zson-eval.
     let eval_out = dir.path().join("eval");

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use zson::analyze::{HeatmapSource, for_each_episode, plots, triage_report};
+use zson::analyze::{HeatmapSource, for_each_episode, plots, training_curves, triage_report};
 use zson::diagnostics::alignment_set;
 use zson_agent::encoder;
 use zson_analysis::clip::{alignment, episode_similarity, episodes_table};
@@ -116,6 +116,23 @@ enum Command {
         /// Folder for the report.
         #[arg(long, value_name = "DIR", default_value = "recordings/triage")]
         out: PathBuf,
+    },
+    /// Training curves from zson-train runs: success, SPL, episode length, policy loss and
+    /// return against environment steps, one line per run, as PNG and SVG.
+    Curves {
+        /// Each run's curves.csv, or its --out folder.
+        #[arg(required = true, value_name = "RUN")]
+        runs: Vec<PathBuf>,
+        /// Folder for the plots.
+        #[arg(long, value_name = "DIR", default_value = "recordings/plots")]
+        out: PathBuf,
+        /// A name per run for the legend (default: the run's folder name).
+        #[arg(long, value_name = "LABEL")]
+        label: Vec<String>,
+        /// The runs are stages, each started with --init from the one before: draw each from
+        /// where the one before ended.
+        #[arg(long)]
+        chain: bool,
     },
     /// Two runs paired on (scene_id, episode_id): each metric's difference B − A with a 95%
     /// bootstrap interval and a paired sign-flip test, and the episodes B wins and loses.
@@ -257,6 +274,45 @@ fn run(args: Args) -> Result<()> {
             });
             let written = plots(&df, &mcaps, &out, heat, seed)?;
             for f in &written {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
+        Command::Curves {
+            runs,
+            out,
+            label,
+            chain,
+        } => {
+            if !label.is_empty() && label.len() != runs.len() {
+                bail!(
+                    "--label given {} times for {} runs: give one per run or none",
+                    label.len(),
+                    runs.len()
+                );
+            }
+            let mut named = Vec::new();
+            for (i, r) in runs.iter().enumerate() {
+                let csv = if r.is_dir() {
+                    r.join("curves.csv")
+                } else {
+                    r.clone()
+                };
+                if !csv.is_file() {
+                    bail!(
+                        "{}: no such file (expected a curves.csv or a zson-train --out folder)",
+                        csv.display()
+                    );
+                }
+                let name = label.get(i).cloned().unwrap_or_else(|| {
+                    csv.parent().and_then(|p| p.file_name()).map_or_else(
+                        || csv.display().to_string(),
+                        |n| n.to_string_lossy().into_owned(),
+                    )
+                });
+                named.push((name, csv));
+            }
+            for f in training_curves(&named, &out, chain)? {
                 println!("wrote {}", f.display());
             }
             Ok(())

@@ -41,11 +41,12 @@ struct Args {
 
     /// Agent: random (uniform over the four actions), oracle (shortest-path follower), frontier
     /// (CoW-style zero-shot explorer: depth map, frontiers, goal-encoder localisation) or semnav
-    /// (ZSON's SemanticNav network; needs --checkpoint).
+    /// (ZSON's SemanticNav network; the shipped checkpoint unless --checkpoint).
     #[arg(long, default_value = "oracle")]
     agent: String,
 
-    /// The semnav policy's checkpoint (a zson-train checkpoint file).
+    /// The semnav policy's checkpoint (a zson-train checkpoint file; default: the one shipped in
+    /// checkpoints/semnav.zsck).
     #[arg(long, value_name = "PATH")]
     checkpoint: Option<PathBuf>,
 
@@ -264,7 +265,11 @@ fn options(a: &Args) -> Result<EvalOptions> {
         raw_rgb: a.raw_rgb,
         depth: a.depth,
         goal_encoder,
-        checkpoint: a.checkpoint.clone(),
+        // The shipped checkpoint by default, named in the run's summary like a given one.
+        checkpoint: match (&a.checkpoint, a.agent.as_str()) {
+            (None, "semnav") => Some(zson::eval::default_checkpoint()),
+            (c, _) => c.clone(),
+        },
         categories,
     })
 }

@@ -83,6 +83,19 @@ pub struct Histogram {
     pub series: Vec<(String, Vec<f64>)>,
 }
 
+/// Line series over a shared x axis (training curves), each run its own colour.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lines {
+    /// Chart title.
+    pub title: String,
+    /// X axis description.
+    pub x_label: String,
+    /// Y axis description.
+    pub y_label: String,
+    /// (run, points in x order).
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+}
+
 const SIZE: (u32, u32) = (960, 600);
 
 fn palette(i: usize) -> RGBColor {
@@ -432,6 +445,56 @@ pub fn histogram(stem: &Path, h: &Histogram) -> Result<Vec<PathBuf>, PlotError> 
     both(stem, &|r| draw_histogram(r, h), &|r| draw_histogram(r, h))
 }
 
+fn draw_lines<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, l: &Lines) -> Result<(), String> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let points = || {
+        l.series
+            .iter()
+            .flat_map(|(_, p)| p.iter())
+            .filter(|p| p.1.is_finite())
+    };
+    let x_max = points().map(|p| p.0).fold(0f64, f64::max).max(1.0);
+    let (lo, hi) = points().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+        (a.min(p.1), b.max(p.1))
+    });
+    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+    let pad = ((hi - lo) * 0.05).max(1e-3);
+    let mut chart = ChartBuilder::on(root)
+        .caption(&l.title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0f64..x_max, (lo - pad)..(hi + pad))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(&l.x_label)
+        .y_desc(&l.y_label)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .draw()
+        .map_err(e)?;
+    for (r, (run, pts)) in l.series.iter().enumerate() {
+        let color = palette(r);
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().copied().filter(|p| p.1.is_finite()),
+                color.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(run.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 14, y)], color.stroke_width(2))
+            });
+    }
+    legend(&mut chart)
+}
+
+/// Line series, to `<stem>.png` and `<stem>.svg`.
+pub fn lines(stem: &Path, l: &Lines) -> Result<Vec<PathBuf>, PlotError> {
+    both(stem, &|r| draw_lines(r, l), &|r| draw_lines(r, l))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -511,7 +574,22 @@ mod tests {
             },
         )
         .unwrap();
-        for f in ["modes.svg", "heat.png", "len.svg"] {
+        lines(
+            &dir.path().join("curve"),
+            &Lines {
+                title: "success while training".into(),
+                x_label: "environment steps".into(),
+                y_label: "success".into(),
+                series: vec![
+                    ("stage a".into(), vec![(0.0, 0.1), (1024.0, 0.4)]),
+                    ("stage b".into(), vec![(0.0, 0.3), (2048.0, f64::NAN)]),
+                ],
+            },
+        )
+        .unwrap();
+        let svg = std::fs::read_to_string(dir.path().join("curve.svg")).unwrap();
+        assert!(svg.contains("stage b") && svg.contains("environment steps"));
+        for f in ["modes.svg", "heat.png", "len.svg", "curve.png"] {
             assert!(dir.path().join(f).is_file(), "{f}");
         }
     }
