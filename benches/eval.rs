@@ -34,6 +34,7 @@ fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> 
         depth: false,
         goal_encoder: Some("concept".into()),
         checkpoint: None,
+        argmax: false,
     }
 }
 

@@ -87,9 +87,20 @@ pub struct EvalOptions {
     pub goal_encoder: Option<String>,
     /// The policy checkpoint (`semnav`).
     pub checkpoint: Option<PathBuf>,
+    /// `semnav` takes its most likely action instead of sampling one (the paper samples).
+    pub argmax: bool,
 }
 
 impl EvalOptions {
+    /// The agent's name as episodes record it (`semnav-argmax` for `semnav` with `argmax`).
+    pub fn agent_label(&self) -> String {
+        if self.argmax && self.agent == "semnav" {
+            format!("{}-argmax", self.agent)
+        } else {
+            self.agent.clone()
+        }
+    }
+
     /// Whether any sink needs images.
     pub fn records_images(&self) -> bool {
         self.record.is_some() || self.mcap.is_some()
@@ -622,7 +633,7 @@ pub fn make_agent(opts: &EvalOptions) -> Result<Box<dyn Policy>> {
         let enc_name = opts.goal_encoder.as_deref().unwrap_or("concept");
         let enc =
             encoder::by_name(enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?;
-        let p = SemNavPolicy::load(ckpt, enc, false)
+        let p = SemNavPolicy::load(ckpt, enc, opts.argmax)
             .with_context(|| format!("--checkpoint {}", ckpt.display()))?;
         return Ok(Box::new(p));
     }

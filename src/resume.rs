@@ -59,7 +59,7 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
         let same = row.run_index == p.run_index as u64
             && row.scene_id == p.episode.scene_id
             && row.episode_id == p.episode.episode_id
-            && row.agent == opts.agent
+            && row.agent == opts.agent_label()
             && row.config == opts.config.name
             && row.seed == opts.seed;
         if !same {

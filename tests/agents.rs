@@ -92,6 +92,10 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
             vec!["--agent", "random", "--checkpoint", good.to_str().unwrap()],
             "only --agent semnav".to_string(),
         ),
+        (
+            vec!["--agent", "frontier", "--argmax"],
+            "--argmax: only --agent semnav".to_string(),
+        ),
     ] {
         let out = dir.path().join("bad");
         let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
@@ -111,10 +115,18 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
 }
 
 #[test]
-fn semnav_without_a_checkpoint_runs_the_shipped_one() {
+fn semnav_without_a_checkpoint_runs_the_shipped_one_greedily_on_request() {
     let dir = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
-        .args(["--agent", "semnav", "--episodes", "1", "--max-steps", "20"])
+        .args([
+            "--agent",
+            "semnav",
+            "--argmax",
+            "--episodes",
+            "1",
+            "--max-steps",
+            "20",
+        ])
         .arg("--out")
         .arg(dir.path())
         .output()
@@ -126,4 +138,6 @@ fn semnav_without_a_checkpoint_runs_the_shipped_one() {
     assert!(text.contains("checkpoints/semnav.zsck"), "{text}");
     let rows = read_table(&dir.path().join("episodes.parquet")).unwrap();
     assert_eq!(rows.len(), 1);
+    // Greedy acting is named in the records, so its runs are never mixed with sampled ones.
+    assert_eq!(rows[0].agent, "semnav-argmax");
 }

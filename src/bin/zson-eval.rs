@@ -50,6 +50,11 @@ struct Args {
     #[arg(long, value_name = "PATH")]
     checkpoint: Option<PathBuf>,
 
+    /// semnav: take the most likely action at every step instead of sampling from the policy
+    /// (the paper samples); recorded as agent `semnav-argmax`.
+    #[arg(long)]
+    argmax: bool,
+
     /// Agent configuration: A (1.5 m tall, r 0.1 m, 128×128 RGB) or B (0.88 m, r 0.18 m, 640×480).
     /// Default: B for ObjectNav, A for ImageNav, as in the paper.
     #[arg(long)]
@@ -217,6 +222,12 @@ fn options(a: &Args) -> Result<EvalOptions> {
     if a.out.exists() && !a.out.is_dir() {
         bail!("--out {}: is a file, expected a folder", a.out.display());
     }
+    if a.argmax && a.agent != "semnav" {
+        bail!(
+            "--argmax: only --agent semnav takes it (got --agent {})",
+            a.agent
+        );
+    }
     if a.threads == 0 {
         bail!("--threads 0: expected at least one thread");
     }
@@ -265,6 +276,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
         raw_rgb: a.raw_rgb,
         depth: a.depth,
         goal_encoder,
+        argmax: a.argmax,
         // The shipped checkpoint by default, named in the run's summary like a given one.
         checkpoint: match (&a.checkpoint, a.agent.as_str()) {
             (None, "semnav") => Some(zson::eval::default_checkpoint()),

@@ -651,7 +651,11 @@ impl SemNavPolicy {
 
 impl Policy for SemNavPolicy {
     fn name(&self) -> &str {
-        "semnav"
+        if self.argmax {
+            "semnav-argmax"
+        } else {
+            "semnav"
+        }
     }
 
     fn outputs(&self) -> Outputs {
