@@ -134,10 +134,12 @@ fn semnav_without_a_checkpoint_runs_the_shipped_one_greedily_on_request() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("summary.json")).unwrap()).unwrap();
-    let text = summary.to_string();
-    assert!(text.contains("checkpoints/semnav.zsck"), "{text}");
+    let ckpt = summary["checkpoint"].as_str().unwrap_or_default();
+    assert!(ckpt.ends_with("checkpoints/semnav.zsck"), "{summary}");
+    assert_eq!(summary["agent"], "semnav-argmax");
     let rows = read_table(&dir.path().join("episodes.parquet")).unwrap();
     assert_eq!(rows.len(), 1);
     // Greedy acting is named in the records, so its runs are never mixed with sampled ones.
     assert_eq!(rows[0].agent, "semnav-argmax");
+    assert_eq!(rows[0].checkpoint.as_deref(), Some(ckpt));
 }

@@ -53,16 +53,16 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
     // Four updates straight; two, then two more after a resume. Imitation for the first two.
     let o = train(&a, 4 * 256, &["--imitation-steps", "512"]);
     assert!(o.status.success(), "{}", text(&o));
-    // The program makes libtorch's OpenMP threads sleep even when nothing set it (the test
-    // runner's environment has it from .cargo/config.toml, so run once without it), and with
-    // no terminal it logs a line per checkpoint instead of the hidden bar.
+    // The log names libtorch's threads and how they wait (the test command sets OpenMP's
+    // policy; libgomp's default spins), and without a terminal a line per checkpoint stands in
+    // for the hidden bar.
     let bare = train_command(&dir.path().join("bare"), 2 * 256, &[])
         .env_remove("OMP_WAIT_POLICY")
         .output()
         .unwrap();
     let log = text(&bare);
     assert!(bare.status.success(), "{log}");
-    assert!(log.contains("OpenMP wait PASSIVE"), "{log}");
+    assert!(log.contains("OpenMP wait default (spinning)"), "{log}");
     assert!(log.contains("zson-train: update 2 at 512 steps"), "{log}");
     let o = train(&b, 2 * 256, &["--imitation-steps", "512"]);
     assert!(o.status.success(), "{}", text(&o));

@@ -287,7 +287,6 @@ fn options(a: &Args) -> Result<EvalOptions> {
 }
 
 fn main() -> ExitCode {
-    zson_agent::device::passive_omp_wait();
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
@@ -357,7 +356,7 @@ fn run(args: &Args) -> Result<()> {
     );
     print!("{}", summary.table());
     let json = serde_json::json!({
-        "agent": opts.agent, "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
+        "agent": opts.agent_label(), "checkpoint": opts.checkpoint, "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
         "seed": opts.seed, "shard": opts.shard.map(|(k, n)| format!("{k}/{n}")), "episodes": results.len(), "overall": summary.overall, "by_category": summary.by_category,
     });
     let tmp = summary_path.with_extension("json.tmp");

@@ -210,7 +210,6 @@ fn parse_range(s: &str) -> Result<(f32, f32)> {
 }
 
 fn main() -> ExitCode {
-    zson_agent::device::passive_omp_wait();
     let args = Args::parse();
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,36 +7,6 @@ pub fn default_device() -> Device {
     Device::cuda_if_available()
 }
 
-/// Makes libtorch's OpenMP threads sleep, not spin, between parallel regions.
-///
-/// libgomp busy-waits by default. Beside rayon's environment threads on a machine with few
-/// cores, those spinning threads take the cores the environments need: PPO on the 2-core machine
-/// ran 3.5× slower with libgomp's default. libgomp reads `OMP_WAIT_POLICY` once, as the library
-/// loads, before `main`; so a program that finds it unset sets it to `PASSIVE` and executes
-/// itself again (same arguments). A value the user set is kept. Results do not change: only
-/// how idle threads wait. Call it first thing in `main`, before any thread starts.
-pub fn passive_omp_wait() {
-    use std::os::unix::process::CommandExt;
-    if std::env::var_os("OMP_WAIT_POLICY").is_some() {
-        return;
-    }
-    let Ok(exe) = std::env::current_exe() else {
-        return;
-    };
-    let mut args = std::env::args_os();
-    let arg0 = args.next().unwrap_or_else(|| exe.clone().into_os_string());
-    let err = std::process::Command::new(&exe)
-        .arg0(arg0)
-        .args(args)
-        .env("OMP_WAIT_POLICY", "PASSIVE")
-        .exec();
-    // `exec` returns only when it failed; running on with spinning threads is still correct.
-    eprintln!(
-        "note: could not re-execute {} with OMP_WAIT_POLICY=PASSIVE ({err}); set it yourself for speed",
-        exe.display()
-    );
-}
-
 /// A one-line description of the libtorch in use, for logs and `--version` output.
 pub fn describe() -> String {
     let device = default_device();

@@ -205,8 +205,6 @@ pub struct McapEpisodes {
     options: ReadOptions,
     current: Option<(EpisodeRecordBuilder, BTreeMap<u64, usize>)>,
     pending: BTreeMap<u64, Vec<(String, ImageData)>>,
-    /// simd-json's scratch buffers, reused from message to message.
-    json: simd_json::Buffers,
 }
 
 struct EpisodeRecordBuilder {
@@ -234,7 +232,6 @@ impl McapEpisodes {
             options,
             current: None,
             pending: BTreeMap::new(),
-            json: simd_json::Buffers::default(),
         })
     }
 
@@ -301,14 +298,8 @@ impl McapEpisodes {
                     }
                 }
                 topics::STEP => {
-                    // simd-json parses in place, hence the owned, mutable payload; about twice
-                    // serde_json's speed on these number-heavy messages.
-                    let mut data = m.data;
-                    let mut step: StepRecord =
-                        simd_json::serde::from_slice_with_buffers(&mut data, &mut self.json)
-                            .map_err(|e| {
-                                self.format(format!("/step message at log time {t}: {e}"))
-                            })?;
+                    let mut step: StepRecord = serde_json::from_slice(&m.data)
+                        .map_err(|e| self.format(format!("/step message at log time {t}: {e}")))?;
                     let Some((b, by_time)) = self.current.as_mut() else {
                         return Err(self.format(format!(
                             "/step of episode {} outside an episode",
