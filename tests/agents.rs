@@ -12,7 +12,10 @@ fn eval(out: &std::path::Path, extra: &[&str]) {
         .args(extra)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    // No terminal here: progress comes as lines instead of the hidden bar.
+    assert!(err.contains("zson-eval: 8/8 episodes  SR "), "{err}");
 }
 
 #[test]

@@ -169,14 +169,19 @@ fn categories(name: &str) -> Result<Vec<Category>> {
     })
 }
 
-fn load_runs(files: &[PathBuf], label: &[String]) -> Result<Vec<(String, Vec<EpisodeRow>)>> {
-    if !label.is_empty() && label.len() != files.len() {
+/// `--label` is given once per input or not at all.
+fn check_labels(label: &[String], inputs: usize, what: &str) -> Result<()> {
+    if !label.is_empty() && label.len() != inputs {
         bail!(
-            "--label given {} times for {} files: give one per file or none",
-            label.len(),
-            files.len()
+            "--label given {} times for {inputs} {what}s: give one per {what} or none",
+            label.len()
         );
     }
+    Ok(())
+}
+
+fn load_runs(files: &[PathBuf], label: &[String]) -> Result<Vec<(String, Vec<EpisodeRow>)>> {
+    check_labels(label, files.len(), "file")?;
     let mut runs = Vec::new();
     for (i, f) in files.iter().enumerate() {
         if !f.is_file() {
@@ -284,13 +289,7 @@ fn run(args: Args) -> Result<()> {
             label,
             chain,
         } => {
-            if !label.is_empty() && label.len() != runs.len() {
-                bail!(
-                    "--label given {} times for {} runs: give one per run or none",
-                    label.len(),
-                    runs.len()
-                );
-            }
+            check_labels(&label, runs.len(), "run")?;
             let mut named = Vec::new();
             for (i, r) in runs.iter().enumerate() {
                 let csv = if r.is_dir() {

@@ -330,12 +330,12 @@ fn run(args: &Args) -> Result<()> {
         let sr = res.iter().map(|r| r.outcome.success).sum::<f32>() / n;
         let spl = res.iter().map(|r| r.outcome.spl).sum::<f32>() / n;
         let sps = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
-        bar.set_message(format!(
-            "SR {:.1}%  SPL {:.3}  {:.0} steps/s",
-            100.0 * sr,
-            spl,
-            sps
-        ));
+        let msg = format!("SR {:.1}%  SPL {:.3}  {:.0} steps/s", 100.0 * sr, spl, sps);
+        // Without a terminal (nohup, batch jobs) the bar is hidden: a line every tenth of the run.
+        if bar.is_hidden() && (done % total.div_ceil(10).max(1) == 0 || done == total) {
+            eprintln!("zson-eval: {done}/{total} episodes  {msg}");
+        }
+        bar.set_message(msg);
     })?;
     bar.finish();
     let rows: Vec<(String, _)> = results
