@@ -13,7 +13,7 @@ use anyhow::{Context, Result, bail};
 use zson_agent::encoder::{self, GoalEncoder, View, embed_goal, goal_view, similarity};
 use zson_agent::frontier::{FrontierParams, FrontierPolicy};
 use zson_agent::policy::{self, Policy};
-use zson_agent::semnav::SemNavPolicy;
+use zson_agent::semnav::{self, SemNavPolicy};
 use zson_record::mcap_writer::McapWriter;
 use zson_record::rrd::RrdWriter;
 use zson_record::schema::{
@@ -94,11 +94,18 @@ pub struct EvalOptions {
 impl EvalOptions {
     /// The agent's name as episodes record it (`semnav-argmax` for `semnav` with `argmax`).
     pub fn agent_label(&self) -> String {
-        if self.argmax && self.agent == "semnav" {
-            format!("{}-argmax", self.agent)
+        if self.argmax && self.agent == semnav::NAME {
+            semnav::ARGMAX_NAME.to_string()
         } else {
             self.agent.clone()
         }
+    }
+
+    /// The checkpoint `semnav` runs: the one given, else the shipped one; `None` for other
+    /// agents.
+    pub fn semnav_checkpoint(&self) -> Option<PathBuf> {
+        (self.agent == semnav::NAME)
+            .then(|| self.checkpoint.clone().unwrap_or_else(default_checkpoint))
     }
 
     /// Whether any sink needs images.
@@ -425,7 +432,7 @@ impl Worker<'_> {
                 Goal::Image { .. } => None,
             },
             agent: agent_name,
-            checkpoint: opts.checkpoint.as_ref().map(|p| p.display().to_string()),
+            checkpoint: opts.semnav_checkpoint().map(|p| p.display().to_string()),
             goal_encoder: encoder.map(|e| e.name()),
             config: opts.config.name.into(),
             seed: opts.seed,
@@ -619,32 +626,31 @@ pub fn default_checkpoint() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/semnav.zsck")
 }
 
+/// The goal encoder an agent works with: the run's, or the concept encoder when the run records
+/// none (`--goal-encoder none`).
+fn agent_encoder(opts: &EvalOptions) -> Result<Box<dyn GoalEncoder>> {
+    let name = opts.goal_encoder.as_deref().unwrap_or("concept");
+    encoder::by_name(name).with_context(|| format!("--goal-encoder {name}"))
+}
+
 /// The agent for a worker, or a clear error naming `--agent` or `--checkpoint`.
 pub fn make_agent(opts: &EvalOptions) -> Result<Box<dyn Policy>> {
     let name = opts.agent.as_str();
-    if name == "semnav" {
-        let ckpt = &opts.checkpoint.clone().unwrap_or_else(default_checkpoint);
+    if let Some(ckpt) = &opts.semnav_checkpoint() {
         if !ckpt.is_file() {
             bail!(
                 "--agent semnav: no checkpoint at {} (pass --checkpoint PATH, a zson-train checkpoint)",
                 ckpt.display()
             );
         }
-        let enc_name = opts.goal_encoder.as_deref().unwrap_or("concept");
-        let enc =
-            encoder::by_name(enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?;
-        let p = SemNavPolicy::load(ckpt, enc, opts.argmax)
+        let p = SemNavPolicy::load(ckpt, agent_encoder(opts)?, opts.argmax)
             .with_context(|| format!("--checkpoint {}", ckpt.display()))?;
         return Ok(Box::new(p));
     }
     if name == "frontier" {
-        // Goals are localised with the run's goal encoder (the concept encoder without one).
-        let enc_name = opts.goal_encoder.as_deref().unwrap_or("concept");
-        let enc =
-            encoder::by_name(enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?;
         return Ok(Box::new(FrontierPolicy::new(
             FrontierParams::default(),
-            enc,
+            agent_encoder(opts)?,
         )));
     }
     policy::by_name(name).with_context(|| {

@@ -128,7 +128,7 @@ impl TrainOptions {
 
     /// The curves CSV.
     pub fn csv(&self) -> PathBuf {
-        self.out.join("curves.csv")
+        self.out.join(CURVES_CSV)
     }
 
     /// The curves recording.
@@ -191,6 +191,9 @@ struct TrainerState {
 
 const TRAINER_MAGIC: &[u8; 8] = b"ZSONTRNR";
 const TRAINER_FORMAT: u32 = 1;
+
+/// The name of a run's curves CSV in its `--out` folder.
+pub const CURVES_CSV: &str = "curves.csv";
 
 /// The CSV's columns, in order (one definition for the header, the rows and the recording).
 pub const CURVE_COLUMNS: [&str; 14] = [

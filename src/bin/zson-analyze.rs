@@ -293,7 +293,7 @@ fn run(args: Args) -> Result<()> {
             let mut named = Vec::new();
             for (i, r) in runs.iter().enumerate() {
                 let csv = if r.is_dir() {
-                    r.join("curves.csv")
+                    r.join(zson::train::CURVES_CSV)
                 } else {
                     r.clone()
                 };

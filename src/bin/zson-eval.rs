@@ -277,11 +277,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
         depth: a.depth,
         goal_encoder,
         argmax: a.argmax,
-        // The shipped checkpoint by default, named in the run's summary like a given one.
-        checkpoint: match (&a.checkpoint, a.agent.as_str()) {
-            (None, "semnav") => Some(zson::eval::default_checkpoint()),
-            (c, _) => c.clone(),
-        },
+        checkpoint: a.checkpoint.clone(),
         categories,
     })
 }
@@ -356,7 +352,7 @@ fn run(args: &Args) -> Result<()> {
     );
     print!("{}", summary.table());
     let json = serde_json::json!({
-        "agent": opts.agent_label(), "checkpoint": opts.checkpoint, "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
+        "agent": opts.agent_label(), "checkpoint": opts.semnav_checkpoint(), "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
         "seed": opts.seed, "shard": opts.shard.map(|(k, n)| format!("{k}/{n}")), "episodes": results.len(), "overall": summary.overall, "by_category": summary.by_category,
     });
     let tmp = summary_path.with_extension("json.tmp");

@@ -649,13 +649,14 @@ impl SemNavPolicy {
     }
 }
 
+/// The name episodes record for the SemanticNav agent, and for it acting greedily (`argmax`).
+pub const NAME: &str = "semnav";
+/// See [`NAME`].
+pub const ARGMAX_NAME: &str = "semnav-argmax";
+
 impl Policy for SemNavPolicy {
     fn name(&self) -> &str {
-        if self.argmax {
-            "semnav-argmax"
-        } else {
-            "semnav"
-        }
+        if self.argmax { ARGMAX_NAME } else { NAME }
     }
 
     fn outputs(&self) -> Outputs {

@@ -244,14 +244,13 @@ impl McapEpisodes {
     pub fn cut(&self) -> Option<String> {
         let dropped = self.current.as_ref().map(|(b, _)| {
             format!(
-                "; episode {} was incomplete and is left out",
+                "episode {} was incomplete and is left out",
                 b.start.episode_id
             )
         });
         match (self.raw.cut(), dropped) {
-            (Some(c), d) => Some(format!("{c}{}", d.unwrap_or_default())),
-            (None, Some(d)) => Some(d.trim_start_matches("; ").to_string()),
-            (None, None) => None,
+            (Some(c), Some(d)) => Some(format!("{c}; {d}")),
+            (c, d) => c.or(d),
         }
     }
 
