@@ -105,7 +105,10 @@ fn build(c: &mut Criterion) {
         b.iter(|| {
             let geo = SceneGeometry::new(scene.clone()).expect("house");
             let nav = NavGrid::new(&geo, 0.18, 0.88);
-            black_box(DistanceField::new(&nav, &[goal]))
+            let field = DistanceField::new(&nav, &[goal]);
+            // The field is lazy: finish it, as the target is about the whole field.
+            field.complete(&nav);
+            black_box(field)
         })
     });
     g.finish();

@@ -7,6 +7,7 @@
 //! distances follow straight segments between corners as the true shortest path does, rather than
 //! the 8 grid directions (which would be up to 8% long).
 
+use std::cell::RefCell;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -30,6 +31,9 @@ pub struct NavGrid {
     w: usize,
     h: usize,
     free: Vec<bool>,
+    /// `free` with a one-cell blocked border, `(w + 2) × (h + 2)`: the line-of-sight walk then
+    /// needs no bounds tests, since it stops at the border before it could leave the grid.
+    bordered: Vec<bool>,
     component: Vec<u32>,
     component_sizes: Vec<u32>,
 }
@@ -70,6 +74,10 @@ impl NavGrid {
                 }
             }
         }
+        let mut bordered = vec![false; (w + 2) * (h + 2)];
+        for z in 0..h {
+            bordered[(z + 1) * (w + 2) + 1..][..w].copy_from_slice(&free[z * w..][..w]);
+        }
         let mut grid = Self {
             radius,
             height,
@@ -77,6 +85,7 @@ impl NavGrid {
             w,
             h,
             free,
+            bordered,
             component: Vec::new(),
             component_sizes: Vec::new(),
         };
@@ -236,10 +245,47 @@ impl NavGrid {
 
     /// True when the straight segment `a`–`b` crosses only navigable cells (exact cell walk).
     pub fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
+        let walk = self.walk(a, b);
+        let ((x, z), (xe, ze)) = (walk.start, walk.end);
+        if !self.inside(x, z) {
+            return false;
+        }
+        if !self.inside(xe, ze) {
+            return self.checked_walk(&walk);
+        }
+        // Both ends inside: walk the bordered grid by index, with the same float steps as
+        // `checked_walk` (so the same cells and the same answer) but no bounds tests.
+        let stride = (self.w + 2) as isize;
+        let mut i = (z + 1) * stride + x + 1;
+        let end = (ze + 1) * stride + xe + 1;
+        let (step_x, step_z) = (walk.step.0, walk.step.1 * stride);
+        let ((mut tx, mut tz), (tdx, tdz)) = (walk.t, walk.dt);
+        for _ in 0..=walk.n {
+            if !self.bordered[i as usize] {
+                return false;
+            }
+            if i == end {
+                return true;
+            }
+            // Branch-free: which way a diagonal walk steps next is a coin toss to the predictor.
+            let along_x = tx < tz;
+            tx = if along_x { tx + tdx } else { tx };
+            tz = if along_x { tz } else { tz + tdz };
+            i += if along_x { step_x } else { step_z };
+        }
+        true
+    }
+
+    fn inside(&self, x: isize, z: isize) -> bool {
+        x >= 0 && z >= 0 && (x as usize) < self.w && (z as usize) < self.h
+    }
+
+    /// The cells of segment `a`–`b` as an Amanatides–Woo walk.
+    fn walk(&self, a: Vec2, b: Vec2) -> Walk {
         let inv = 1.0 / NAV_RES;
         let ga = (a - self.origin) * inv;
         let gb = (b - self.origin) * inv;
-        let (mut x, mut z) = (ga.x.floor() as isize, ga.y.floor() as isize);
+        let (x, z) = (ga.x.floor() as isize, ga.y.floor() as isize);
         let (xe, ze) = (gb.x.floor() as isize, gb.y.floor() as isize);
         let d = gb - ga;
         let sx: isize = if d.x > 0.0 { 1 } else { -1 };
@@ -254,26 +300,36 @@ impl NavGrid {
         } else {
             f32::INFINITY
         };
-        let mut tx = if d.x > 0.0 {
+        let tx = if d.x > 0.0 {
             ((x + 1) as f32 - ga.x) / d.x
         } else if d.x < 0.0 {
             (x as f32 - ga.x) / d.x
         } else {
             f32::INFINITY
         };
-        let mut tz = if d.y > 0.0 {
+        let tz = if d.y > 0.0 {
             ((z + 1) as f32 - ga.y) / d.y
         } else if d.y < 0.0 {
             (z as f32 - ga.y) / d.y
         } else {
             f32::INFINITY
         };
-        let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
-        for _ in 0..=n {
-            if x < 0 || z < 0 || x as usize >= self.w || z as usize >= self.h {
-                return false;
-            }
-            if !self.free[z as usize * self.w + x as usize] {
+        Walk {
+            start: (x, z),
+            end: (xe, ze),
+            step: (sx, sz),
+            t: (tx, tz),
+            dt: (tdx, tdz),
+            n: (xe - x).unsigned_abs() + (ze - z).unsigned_abs(),
+        }
+    }
+
+    /// A walk with a bounds test at every cell (for segments that end outside the grid).
+    fn checked_walk(&self, walk: &Walk) -> bool {
+        let ((mut x, mut z), (xe, ze), (sx, sz)) = (walk.start, walk.end, walk.step);
+        let ((mut tx, mut tz), (tdx, tdz)) = (walk.t, walk.dt);
+        for _ in 0..=walk.n {
+            if !self.inside(x, z) || !self.free[z as usize * self.w + x as usize] {
                 return false;
             }
             if x == xe && z == ze {
@@ -291,16 +347,46 @@ impl NavGrid {
     }
 }
 
+/// A grid walk along a segment: start and end cells, the step signs, the segment parameters of
+/// the next x and z cell boundaries and their spacing, and the number of steps to the end cell.
+struct Walk {
+    start: (isize, isize),
+    end: (isize, isize),
+    step: (isize, isize),
+    t: (f32, f32),
+    dt: (f32, f32),
+    n: usize,
+}
+
 /// Geodesic distances from every navigable cell to the nearest of a set of goal points.
+///
+/// The sweep runs lazily: a query continues it only until the cells around the queried point are
+/// settled. Dijkstra settles cells in the same order however far it runs, so every answer equals
+/// that of the finished sweep, bit for bit, while an episode whose agent stays near its start
+/// pays only for the part of the house nearer the goal than the agent. Queries take the grid the
+/// field was built on.
 #[derive(Debug, Clone)]
 pub struct DistanceField {
+    sweep: RefCell<Sweep>,
+}
+
+/// The state of a (possibly unfinished) any-angle Dijkstra sweep.
+#[derive(Debug, Clone)]
+struct Sweep {
     dist: Vec<f32>,
     anchor: Vec<u32>,
     anchors: Vec<(Vec2, f32)>,
+    /// The anchor made of a settled cell itself, once some cell needed it.
+    cell_anchor: Vec<u32>,
+    closed: Vec<bool>,
+    heap: BinaryHeap<Item>,
+    /// Islands holding a goal: cells of other islands are never reached.
+    goal_components: Vec<u32>,
+    done: bool,
     w: usize,
 }
 
-#[derive(PartialEq)]
+#[derive(PartialEq, Clone, Debug)]
 struct Item(f32, usize);
 impl Eq for Item {}
 impl PartialOrd for Item {
@@ -329,17 +415,26 @@ const NEIGHBORS8: [(isize, isize); 8] = [
     (1, 1),
 ];
 
+/// How far around a queried point (in cells, Chebyshev) [`Sweep::best`] looks.
+const QUERY_REACH: isize = 2;
+
 impl DistanceField {
-    /// Builds the field of `grid` to the nearest of `goals`. Goals off the navigable area snap to
-    /// the nearest navigable cell within 0.5 m; goals further off are ignored.
+    /// The field of `grid` to the nearest of `goals`. Goals off the navigable area snap to the
+    /// nearest navigable cell within 0.5 m; goals further off are ignored. Nothing beyond the
+    /// goals' own cells is computed until a query needs it.
     pub fn new(grid: &NavGrid, goals: &[Vec2]) -> Self {
         let n = grid.w * grid.h;
-        let mut dist = vec![f32::INFINITY; n];
-        let mut anchor = vec![u32::MAX; n];
-        let mut anchors: Vec<(Vec2, f32)> = Vec::new();
-        let mut cell_anchor = vec![u32::MAX; n];
-        let mut closed = vec![false; n];
-        let mut heap = BinaryHeap::new();
+        let mut sweep = Sweep {
+            dist: vec![f32::INFINITY; n],
+            anchor: vec![u32::MAX; n],
+            anchors: Vec::new(),
+            cell_anchor: vec![u32::MAX; n],
+            closed: vec![false; n],
+            heap: BinaryHeap::new(),
+            goal_components: Vec::new(),
+            done: false,
+            w: grid.w,
+        };
         for &g in goals {
             let Some(c) = grid
                 .cell_of(g)
@@ -353,22 +448,113 @@ impl DistanceField {
             } else {
                 grid.cell_center(c)
             };
-            let ai = anchors.len() as u32;
-            anchors.push((gp, 0.0));
+            let ai = sweep.anchors.len() as u32;
+            sweep.anchors.push((gp, 0.0));
             let d = (grid.cell_center(c) - gp).length();
-            if d < dist[c] {
-                dist[c] = d;
-                anchor[c] = ai;
-                heap.push(Item(d, c));
+            if d < sweep.dist[c] {
+                sweep.dist[c] = d;
+                sweep.anchor[c] = ai;
+                sweep.heap.push(Item(d, c));
+            }
+            if let Some(k) = grid.component_of(c)
+                && !sweep.goal_components.contains(&k)
+            {
+                sweep.goal_components.push(k);
             }
         }
+        Self {
+            sweep: RefCell::new(sweep),
+        }
+    }
+
+    /// Runs the sweep to the end, as a query far from the goals would.
+    pub fn complete(&self, grid: &NavGrid) {
+        let mut s = self.sweep.borrow_mut();
+        while s.advance(grid) {}
+    }
+
+    /// Geodesic distance from `p` to the nearest goal (infinite when unreachable or off the area).
+    pub fn distance(&self, grid: &NavGrid, p: Vec2) -> f32 {
+        let mut s = self.sweep.borrow_mut();
+        s.settle_around(grid, p);
+        s.best(grid, p, f32::INFINITY)
+            .map_or(f32::INFINITY, |(d, _)| d)
+    }
+
+    /// The shortest path from `from` to the nearest goal: `from`, the obstacle corners it bends
+    /// at, and the goal. Empty when the goal cannot be reached. Each point is the anchor the
+    /// previous one sees; anchors' distances fall strictly, so the walk ends.
+    pub fn shortest_path(&self, grid: &NavGrid, from: Vec2) -> Vec<Vec2> {
+        let mut s = self.sweep.borrow_mut();
+        s.settle_around(grid, from);
+        let Some((_, mut a)) = s.best(grid, from, f32::INFINITY) else {
+            return Vec::new();
+        };
+        let mut path = vec![from];
+        for _ in 0..s.anchors.len() + 1 {
+            let (pos, d) = s.anchors[a as usize];
+            path.push(pos);
+            if d <= 0.0 {
+                break;
+            }
+            // The next anchor: the best one seen from here that is strictly nearer the goal.
+            s.settle_around(grid, pos);
+            match s.best(grid, pos, d) {
+                Some((_, next)) => a = next,
+                None => break,
+            }
+        }
+        path
+    }
+}
+
+impl Sweep {
+    /// Continues the sweep until every cell [`best`](Self::best) reads for `p` is settled (or
+    /// can never be).
+    fn settle_around(&mut self, grid: &NavGrid, p: Vec2) {
+        if self.done {
+            return;
+        }
+        let x = ((p.x - grid.origin.x) / NAV_RES).floor() as isize;
+        let z = ((p.y - grid.origin.y) / NAV_RES).floor() as isize;
+        for cz in z - QUERY_REACH..=z + QUERY_REACH {
+            for cx in x - QUERY_REACH..=x + QUERY_REACH {
+                if !grid.inside(cx, cz) {
+                    continue;
+                }
+                let i = cz as usize * grid.w + cx as usize;
+                let reachable = grid.free[i]
+                    && grid
+                        .component_of(i)
+                        .is_some_and(|k| self.goal_components.contains(&k));
+                if !reachable {
+                    continue;
+                }
+                while !self.closed[i] {
+                    if !self.advance(grid) {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Settles the next cell of the sweep; false once the sweep has ended.
+    fn advance(&mut self, grid: &NavGrid) -> bool {
+        if self.done {
+            return false;
+        }
         let (w, h) = (grid.w as isize, grid.h as isize);
-        while let Some(Item(d, c)) = heap.pop() {
-            if closed[c] || d > dist[c] {
+        loop {
+            let Some(Item(d, c)) = self.heap.pop() else {
+                self.finish();
+                return false;
+            };
+            if self.closed[c] || d > self.dist[c] {
                 continue;
             }
             let pc = grid.cell_center(c);
-            let (ax, ad) = anchors[anchor[c] as usize];
+            let (ax, ad) = self.anchors[self.anchor[c] as usize];
             if !grid.line_of_sight(pc, ax) {
                 // The optimistic anchor is hidden: take the best closed neighbour's view instead.
                 let (cx, cz) = ((c % grid.w) as isize, (c / grid.w) as isize);
@@ -379,37 +565,37 @@ impl DistanceField {
                         continue;
                     }
                     let nb = (nz * w + nx) as usize;
-                    if !closed[nb] {
+                    if !self.closed[nb] {
                         continue;
                     }
-                    let (nax, nad) = anchors[anchor[nb] as usize];
+                    let (nax, nad) = self.anchors[self.anchor[nb] as usize];
                     let via = nad + (pc - nax).length();
                     if via < best.0 && grid.line_of_sight(pc, nax) {
-                        best = (via, anchor[nb]);
+                        best = (via, self.anchor[nb]);
                     }
-                    let direct = dist[nb] + (pc - grid.cell_center(nb)).length();
+                    let direct = self.dist[nb] + (pc - grid.cell_center(nb)).length();
                     if direct < best.0 {
-                        if cell_anchor[nb] == u32::MAX {
-                            cell_anchor[nb] = anchors.len() as u32;
-                            anchors.push((grid.cell_center(nb), dist[nb]));
+                        if self.cell_anchor[nb] == u32::MAX {
+                            self.cell_anchor[nb] = self.anchors.len() as u32;
+                            self.anchors.push((grid.cell_center(nb), self.dist[nb]));
                         }
-                        best = (direct, cell_anchor[nb]);
+                        best = (direct, self.cell_anchor[nb]);
                     }
                 }
                 if best.1 == u32::MAX {
                     continue;
                 }
-                dist[c] = best.0;
-                anchor[c] = best.1;
-                if heap.peek().is_some_and(|top| top.0 < best.0) {
-                    heap.push(Item(best.0, c));
+                self.dist[c] = best.0;
+                self.anchor[c] = best.1;
+                if self.heap.peek().is_some_and(|top| top.0 < best.0) {
+                    self.heap.push(Item(best.0, c));
                     continue;
                 }
             } else {
-                dist[c] = ad + (pc - ax).length();
+                self.dist[c] = ad + (pc - ax).length();
             }
-            closed[c] = true;
-            let (a_pos, a_d) = anchors[anchor[c] as usize];
+            self.closed[c] = true;
+            let (a_pos, a_d) = self.anchors[self.anchor[c] as usize];
             let (cx, cz) = ((c % grid.w) as isize, (c / grid.w) as isize);
             for (dx, dz) in NEIGHBORS8 {
                 let (nx, nz) = (cx + dx, cz + dz);
@@ -417,7 +603,7 @@ impl DistanceField {
                     continue;
                 }
                 let nb = (nz * w + nx) as usize;
-                if !grid.free[nb] || closed[nb] {
+                if !grid.free[nb] || self.closed[nb] {
                     continue;
                 }
                 // Diagonal moves may not cut a blocked corner.
@@ -429,58 +615,31 @@ impl DistanceField {
                     }
                 }
                 let cand = a_d + (grid.cell_center(nb) - a_pos).length();
-                if cand < dist[nb] {
-                    dist[nb] = cand;
-                    anchor[nb] = anchor[c];
-                    heap.push(Item(cand, nb));
+                if cand < self.dist[nb] {
+                    self.dist[nb] = cand;
+                    self.anchor[nb] = self.anchor[c];
+                    self.heap.push(Item(cand, nb));
                 }
             }
-        }
-        for i in 0..n {
-            if !closed[i] {
-                dist[i] = f32::INFINITY;
-                anchor[i] = u32::MAX;
-            }
-        }
-        Self {
-            dist,
-            anchor,
-            anchors,
-            w: grid.w,
+            return true;
         }
     }
 
-    /// Geodesic distance from `p` to the nearest goal (infinite when unreachable or off the area).
-    pub fn distance(&self, grid: &NavGrid, p: Vec2) -> f32 {
-        self.best(grid, p, f32::INFINITY)
-            .map_or(f32::INFINITY, |(d, _)| d)
-    }
-
-    /// The shortest path from `from` to the nearest goal: `from`, the obstacle corners it bends
-    /// at, and the goal. Empty when the goal cannot be reached. Each point is the anchor the
-    /// previous one sees; anchors' distances fall strictly, so the walk ends.
-    pub fn shortest_path(&self, grid: &NavGrid, from: Vec2) -> Vec<Vec2> {
-        let Some((_, mut a)) = self.best(grid, from, f32::INFINITY) else {
-            return Vec::new();
-        };
-        let mut path = vec![from];
-        for _ in 0..self.anchors.len() + 1 {
-            let (pos, d) = self.anchors[a as usize];
-            path.push(pos);
-            if d <= 0.0 {
-                break;
-            }
-            // The next anchor: the best one seen from here that is strictly nearer the goal.
-            match self.best(grid, pos, d) {
-                Some((_, next)) => a = next,
-                None => break,
+    /// Ends the sweep: cells it never settled are unreachable; the bookkeeping is freed.
+    fn finish(&mut self) {
+        for i in 0..self.dist.len() {
+            if !self.closed[i] {
+                self.dist[i] = f32::INFINITY;
+                self.anchor[i] = u32::MAX;
             }
         }
-        path
+        self.done = true;
+        self.cell_anchor = Vec::new();
+        self.heap = BinaryHeap::new();
     }
 
-    /// The best (distance, anchor) for `p` among the anchors of the cells around it whose own
-    /// distance is below `below`.
+    /// The best (distance, anchor) for `p` among the anchors of the settled cells around it
+    /// whose own distance is below `below`.
     fn best(&self, grid: &NavGrid, p: Vec2, below: f32) -> Option<(f32, u32)> {
         let x = ((p.x - grid.origin.x) / NAV_RES).floor() as isize;
         let z = ((p.y - grid.origin.y) / NAV_RES).floor() as isize;
@@ -488,7 +647,7 @@ impl DistanceField {
         // A body touching an obstacle can stand in a cell whose centre is blocked: then trust the
         // neighbours (and look one ring further) instead of asking them to see the point.
         let centre_free = grid.cell_of(p).is_some_and(|c| grid.free[c]);
-        let reach: isize = if centre_free { 1 } else { 2 };
+        let reach: isize = if centre_free { 1 } else { QUERY_REACH };
         for dz in -reach..=reach {
             for dx in -reach..=reach {
                 let (cx, cz) = (x + dx, z + dz);
@@ -497,7 +656,8 @@ impl DistanceField {
                 }
                 let i = cz as usize * self.w + cx as usize;
                 let a = self.anchor[i];
-                if a == u32::MAX {
+                // Unsettled cells' anchors are provisional (and, once the sweep ends, unreachable).
+                if a == u32::MAX || !self.closed[i] {
                     continue;
                 }
                 let (ap, ad) = self.anchors[a as usize];
@@ -516,11 +676,6 @@ impl DistanceField {
             }
         }
         best
-    }
-
-    /// Distance stored for cell `i`.
-    pub fn cell_distance(&self, i: usize) -> f32 {
-        self.dist[i]
     }
 }
 
@@ -713,5 +868,83 @@ mod tests {
         assert!(nav.is_navigable(Vec2::new(0.3, 2.0)));
         assert!(nav.line_of_sight(Vec2::new(1.0, 1.0), Vec2::new(3.0, 3.0)));
         assert!(!nav.line_of_sight(Vec2::new(1.0, 1.0), Vec2::new(-1.0, 1.0)));
+    }
+
+    /// A generated house's grid and some navigable points in it.
+    fn house() -> (NavGrid, Vec<Vec2>) {
+        use crate::generator::{SceneGenerator, Split};
+        let scene = SceneGenerator::new().split_scene(Split::Val, 3).unwrap();
+        let nav = NavGrid::new(&SceneGeometry::new(scene).unwrap(), 0.18, 0.88);
+        let main = nav.main_component().unwrap();
+        let cells: Vec<usize> = nav.cells_in(main).collect();
+        let mut rng = crate::rng::Rng::new(7);
+        let jitter =
+            |rng: &mut crate::rng::Rng| Vec2::new(rng.range(-0.02, 0.02), rng.range(-0.02, 0.02));
+        let points = (0..60)
+            .map(|_| nav.cell_center(cells[rng.below(cells.len())]) + jitter(&mut rng))
+            .collect();
+        (nav, points)
+    }
+
+    #[test]
+    fn bordered_walk_agrees_with_the_checked_walk() {
+        let (nav, points) = house();
+        let mut seen = [0usize; 2];
+        for a in &points {
+            for b in &points {
+                let fast = nav.line_of_sight(*a, *b);
+                assert_eq!(fast, nav.checked_walk(&nav.walk(*a, *b)), "{a:?} → {b:?}");
+                seen[usize::from(fast)] += 1;
+            }
+        }
+        assert!(
+            seen[0] > 100 && seen[1] > 100,
+            "both answers occur: {seen:?}"
+        );
+        // Segments leaving the grid are blocked.
+        assert!(!nav.line_of_sight(points[0], Vec2::new(-100.0, 0.0)));
+        assert!(!nav.line_of_sight(Vec2::new(-100.0, 0.0), points[0]));
+    }
+
+    #[test]
+    fn lazy_queries_equal_the_finished_sweep_bit_for_bit() {
+        let (nav, points) = house();
+        let goal = points[0];
+        let lazy = DistanceField::new(&nav, &[goal]);
+        let finished = DistanceField::new(&nav, &[goal]);
+        finished.complete(&nav);
+        assert!(finished.sweep.borrow().done && !lazy.sweep.borrow().done);
+        // Near points first, as an agent's queries come, then the rest.
+        let mut order = points[1..].to_vec();
+        order.sort_by(|a, b| (*a - goal).length().total_cmp(&(*b - goal).length()));
+        for p in order
+            .iter()
+            .chain(&[Vec2::new(-50.0, 0.0), Vec2::new(0.0, 1e4)])
+        {
+            assert_eq!(
+                lazy.distance(&nav, *p).to_bits(),
+                finished.distance(&nav, *p).to_bits(),
+                "{p:?}"
+            );
+            assert_eq!(
+                lazy.shortest_path(&nav, *p),
+                finished.shortest_path(&nav, *p)
+            );
+        }
+        let near = order[0];
+        let fresh = DistanceField::new(&nav, &[goal]);
+        fresh.distance(&nav, near);
+        let settled = fresh.sweep.borrow().closed.iter().filter(|c| **c).count();
+        let all = finished
+            .sweep
+            .borrow()
+            .closed
+            .iter()
+            .filter(|c| **c)
+            .count();
+        assert!(
+            settled < all,
+            "a near query settles part of the house: {settled} of {all}"
+        );
     }
 }
