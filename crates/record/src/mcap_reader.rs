@@ -5,12 +5,14 @@
 //! says whether the file ended before its footer. It relies on the topics and JSON messages only, so a file
 //! written by another producer in the same schema (for example Python's `mcap` package) reads too.
 
-use std::collections::BTreeMap;
+use std::borrow::Cow;
+use std::cell::RefCell;
+use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use ::mcap::records::{MessageHeader, Record};
+use ::mcap::records::{ChunkHeader, MessageHeader, Record};
 use ::mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use foxglove::Decode;
 use foxglove::messages as fg;
@@ -47,9 +49,27 @@ pub struct RawMessages {
     done: bool,
 }
 
+/// What the stream yields in chunk mode: a message outside any chunk, a channel, or a whole chunk
+/// still compressed.
+enum Unit {
+    Message(RawMessage),
+    Channel(u16, String),
+    Chunk {
+        header: ChunkHeader,
+        data: Vec<u8>,
+        /// Bytes read from the file when the chunk was complete, to say where a bad one was.
+        read: u64,
+    },
+}
+
 impl RawMessages {
     /// Opens a file.
     pub fn open(path: &Path) -> Result<Self, McapError> {
+        Self::open_with(path, false)
+    }
+
+    /// Opens a file; with `chunks`, chunks come out whole (see [`Unit`]) instead of as messages.
+    fn open_with(path: &Path, chunks: bool) -> Result<Self, McapError> {
         let file = File::open(path).map_err(|source| McapError::Io {
             path: path.to_path_buf(),
             source,
@@ -59,7 +79,9 @@ impl RawMessages {
             file,
             // A killed writer leaves no footer and no end magic.
             reader: LinearReader::new_with_options(
-                LinearReaderOptions::default().with_skip_end_magic(true),
+                LinearReaderOptions::default()
+                    .with_skip_end_magic(true)
+                    .with_emit_chunks(chunks),
             ),
             topics: BTreeMap::new(),
             wanted: None,
@@ -92,6 +114,17 @@ impl RawMessages {
 
     /// The next message, `None` at the end (or at a torn tail).
     pub fn next_message(&mut self) -> Result<Option<RawMessage>, McapError> {
+        // Opened without chunk mode, the stream holds messages and channels only.
+        while let Some(unit) = self.next_unit()? {
+            if let Unit::Message(m) = unit {
+                return Ok(Some(m));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The next message, channel or (in chunk mode) chunk; `None` at the end or a torn tail.
+    fn next_unit(&mut self) -> Result<Option<Unit>, McapError> {
         while !self.done {
             let event = match self.reader.next_event() {
                 None => {
@@ -159,6 +192,14 @@ impl RawMessages {
                                 self.skip.insert(c.id);
                             }
                             self.topics.insert(c.id, c.topic.clone());
+                            return Ok(Some(Unit::Channel(c.id, c.topic.clone())));
+                        }
+                        Record::Chunk { header, data } => {
+                            return Ok(Some(Unit::Chunk {
+                                header,
+                                data: data.into_owned(),
+                                read: self.read,
+                            }));
                         }
                         Record::Message { header, data } => {
                             let topic =
@@ -172,11 +213,11 @@ impl RawMessages {
                                             header.channel_id
                                         ),
                                     })?;
-                            return Ok(Some(RawMessage {
+                            return Ok(Some(Unit::Message(RawMessage {
                                 topic,
                                 header,
                                 data: data.into_owned(),
-                            }));
+                            })));
                         }
                         Record::Footer(_) => {
                             self.footer = true;
@@ -200,11 +241,23 @@ pub struct ReadOptions {
 }
 
 /// Streams the episodes of a file.
+///
+/// Chunks are read whole and decompressed and decoded (JSON, images, scene) on rayon's threads,
+/// a few at a time, then assembled into episodes in file order: the episodes, and the first
+/// error, are those of a message-by-message read, whatever the thread count.
 pub struct McapEpisodes {
     raw: RawMessages,
     options: ReadOptions,
+    /// Topics of the channels seen so far.
+    topics: BTreeMap<u16, String>,
     current: Option<(EpisodeRecordBuilder, BTreeMap<u64, usize>)>,
-    pending: BTreeMap<u64, Vec<(String, ImageData)>>,
+    pending: BTreeMap<u64, Vec<(&'static str, ImageData)>>,
+    /// Decoded records not yet assembled, in file order.
+    ready: VecDeque<Item>,
+    /// A chunk that could not be read, and where: reading stopped there.
+    bad_chunk: Option<String>,
+    /// The units read while the previous ones were decoding.
+    ahead: Option<Result<Vec<Unit>, McapError>>,
 }
 
 struct EpisodeRecordBuilder {
@@ -212,32 +265,67 @@ struct EpisodeRecordBuilder {
     steps: Vec<StepRecord>,
 }
 
+/// Chunks decoded together: enough to keep both cores busy, few enough to stream.
+const CHUNKS_PER_BATCH: usize = 8;
+
+/// A chunk's declared uncompressed size beyond which it is refused rather than allocated.
+const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// One record of the file, decoded in file order.
+enum Item {
+    Channel(u16, String),
+    Message(Decoded),
+    /// Consecutive steps decoded without error, with their log times: moved into the episode
+    /// whole, as one chunk usually holds one episode.
+    Steps(Vec<u64>, Vec<StepRecord>),
+    /// A message on a channel defined in an earlier chunk of the same batch, decoded once the
+    /// batch's channels are known.
+    Later(RawMessage),
+    /// A chunk that could not be read: what and where.
+    Bad(String),
+}
+
+/// One message, decoded.
+struct Decoded {
+    topic: &'static str,
+    time: u64,
+    body: Result<Body, String>,
+}
+
+enum Body {
+    Episode(EpisodeMessage),
+    Step(Box<StepRecord>),
+    Image(ImageData),
+    Scene(Vec<crate::schema::SceneBox>),
+}
+
+/// A message's topic, header and payload, borrowed.
+struct MessageRef<'a> {
+    topic: &'a str,
+    time: u64,
+    data: &'a [u8],
+}
+
 impl McapEpisodes {
     /// Opens a file.
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapError> {
-        let mut raw = RawMessages::open(path)?;
-        let mut wanted = vec![topics::EPISODE, topics::STEP, topics::SCENE];
-        if options.images {
-            wanted.extend([
-                topics::RGB,
-                topics::RGB_RAW,
-                topics::DEPTH,
-                topics::GOAL_IMAGE,
-                topics::MAP,
-            ]);
-        }
-        raw.only(&wanted);
+        let mut raw = RawMessages::open_with(path, true)?;
+        raw.only(&wanted_topics(options));
         Ok(Self {
             raw,
             options,
+            topics: BTreeMap::new(),
             current: None,
             pending: BTreeMap::new(),
+            ready: VecDeque::new(),
+            bad_chunk: None,
+            ahead: None,
         })
     }
 
     /// Whether the file ended before its footer (a killed writer); call after the last episode.
     pub fn truncated(&self) -> bool {
-        self.raw.truncated() || self.current.is_some()
+        self.raw.truncated() || self.current.is_some() || self.bad_chunk.is_some()
     }
 
     /// What cut the file short and where, for a report; `None` for a complete file.
@@ -248,7 +336,7 @@ impl McapEpisodes {
                 b.start.episode_id
             )
         });
-        match (self.raw.cut(), dropped) {
+        match (self.bad_chunk.clone().or_else(|| self.raw.cut()), dropped) {
             (Some(c), Some(d)) => Some(format!("{c}; {d}")),
             (c, d) => c.or(d),
         }
@@ -263,87 +351,362 @@ impl McapEpisodes {
 
     /// The next complete episode, `None` when there are no more.
     pub fn next_episode(&mut self) -> Result<Option<EpisodeRecord>, McapError> {
-        while let Some(m) = self.raw.next_message()? {
-            let t = m.header.log_time;
-            match m.topic.as_str() {
-                topics::EPISODE => {
-                    let msg: EpisodeMessage = serde_json::from_slice(&m.data).map_err(|e| {
-                        self.format(format!("/episode message at log time {t}: {e}"))
-                    })?;
-                    match msg {
-                        EpisodeMessage::Start(start) => {
-                            self.pending.clear();
-                            self.current = Some((
-                                EpisodeRecordBuilder {
-                                    start: *start,
-                                    steps: Vec::new(),
-                                },
-                                BTreeMap::new(),
-                            ));
-                        }
-                        EpisodeMessage::End(outcome) => {
-                            let Some((b, _)) = self.current.take() else {
-                                return Err(self.format(format!(
-                                    "/episode end of {} without a start",
-                                    outcome.episode_id
-                                )));
-                            };
-                            return Ok(Some(EpisodeRecord {
-                                start: b.start,
-                                steps: b.steps,
-                                outcome,
-                            }));
-                        }
+        loop {
+            while let Some(item) = self.ready.pop_front() {
+                let decoded = match item {
+                    Item::Channel(id, topic) => {
+                        self.topics.insert(id, topic);
+                        continue;
+                    }
+                    Item::Message(d) => d,
+                    Item::Steps(times, steps) => {
+                        self.add_steps(times, steps)?;
+                        continue;
+                    }
+                    Item::Later(m) => {
+                        let Some(topic) = self.topics.get(&m.header.channel_id).cloned() else {
+                            return Err(self.format(format!(
+                                "message on channel {} before the channel record",
+                                m.header.channel_id
+                            )));
+                        };
+                        let Some(d) = decode(&topic, &m.header, &m.data, self.options.images)
+                        else {
+                            continue;
+                        };
+                        d
+                    }
+                    Item::Bad(what) => {
+                        // What follows a bad chunk is not read: the file is cut there.
+                        self.bad_chunk = Some(what);
+                        self.ready.clear();
+                        return Ok(None);
+                    }
+                };
+                if let Some(ep) = self.assemble(decoded)? {
+                    return Ok(Some(ep));
+                }
+            }
+            if self.bad_chunk.is_some() {
+                return Ok(None);
+            }
+            let units = match self.ahead.take() {
+                Some(units) => units?,
+                None => read_units(&mut self.raw)?,
+            };
+            if units.is_empty() {
+                return Ok(None);
+            }
+            let (topics, images) = (&self.topics, self.options.images);
+            let wanted = wanted_topics(self.options);
+            let raw = &mut self.raw;
+            // Decode these while the next ones are read (their error, if any, comes after them).
+            let (decoded, ahead) = rayon::join(
+                || {
+                    use rayon::prelude::*;
+                    units
+                        .into_par_iter()
+                        .map(|u| decode_unit(u, topics, &wanted, images))
+                        .collect::<Vec<_>>()
+                },
+                || read_units(raw),
+            );
+            self.ahead = Some(ahead);
+            self.ready.extend(decoded.into_iter().flatten());
+        }
+    }
+
+    /// Feeds one decoded message to the episode being built; the episode once its end arrives.
+    fn assemble(&mut self, d: Decoded) -> Result<Option<EpisodeRecord>, McapError> {
+        let (t, topic) = (d.time, d.topic);
+        match d.body.map_err(|e| self.format(e))? {
+            Body::Episode(EpisodeMessage::Start(start)) => {
+                self.pending.clear();
+                self.current = Some((
+                    EpisodeRecordBuilder {
+                        start: *start,
+                        steps: Vec::new(),
+                    },
+                    BTreeMap::new(),
+                ));
+            }
+            Body::Episode(EpisodeMessage::End(outcome)) => {
+                let Some((b, _)) = self.current.take() else {
+                    return Err(self.format(format!(
+                        "/episode end of {} without a start",
+                        outcome.episode_id
+                    )));
+                };
+                return Ok(Some(EpisodeRecord {
+                    start: b.start,
+                    steps: b.steps,
+                    outcome,
+                }));
+            }
+            Body::Step(step) => self.add_steps(vec![t], vec![*step])?,
+            Body::Image(img) => {
+                if let Some((b, by_time)) = self.current.as_mut() {
+                    match topic {
+                        topics::MAP => b.start.map = Some(img),
+                        topics::GOAL_IMAGE => b.start.goal_image = Some(img),
+                        _ => match by_time.get(&t) {
+                            Some(&i) => attach(&mut b.steps[i], topic, img),
+                            None => self.pending.entry(t).or_default().push((topic, img)),
+                        },
                     }
                 }
-                topics::STEP => {
-                    let mut step: StepRecord = serde_json::from_slice(&m.data)
-                        .map_err(|e| self.format(format!("/step message at log time {t}: {e}")))?;
-                    let Some((b, by_time)) = self.current.as_mut() else {
-                        return Err(self.format(format!(
-                            "/step of episode {} outside an episode",
-                            step.episode_id
-                        )));
-                    };
-                    for (topic, img) in self.pending.remove(&t).unwrap_or_default() {
-                        attach(&mut step, &topic, img);
-                    }
-                    // Images find their step by log time; without images nothing asks.
-                    if self.options.images {
-                        by_time.insert(t, b.steps.len());
-                    }
-                    b.steps.push(step);
+            }
+            Body::Scene(boxes) => {
+                if let Some((b, _)) = self.current.as_mut() {
+                    b.start.boxes = boxes;
                 }
-                topics::RGB | topics::RGB_RAW | topics::DEPTH if self.options.images => {
-                    let img = decode_image(&m).map_err(|e| self.format(e))?;
-                    if let Some((b, by_time)) = self.current.as_mut() {
-                        match by_time.get(&t) {
-                            Some(&i) => attach(&mut b.steps[i], &m.topic, img),
-                            None => self.pending.entry(t).or_default().push((m.topic, img)),
-                        }
-                    }
-                }
-                topics::SCENE => {
-                    let boxes = decode_scene(&m).map_err(|e| self.format(e))?;
-                    if let Some((b, _)) = self.current.as_mut() {
-                        b.start.boxes = boxes;
-                    }
-                }
-                topics::GOAL_IMAGE | topics::MAP if self.options.images => {
-                    let img = decode_image(&m).map_err(|e| self.format(e))?;
-                    if let Some((b, _)) = self.current.as_mut() {
-                        if m.topic == topics::MAP {
-                            b.start.map = Some(img);
-                        } else {
-                            b.start.goal_image = Some(img);
-                        }
-                    }
-                }
-                _ => {}
             }
         }
         Ok(None)
     }
+
+    /// Appends steps (logged at `times`) to the episode being built, with their images.
+    fn add_steps(&mut self, times: Vec<u64>, mut steps: Vec<StepRecord>) -> Result<(), McapError> {
+        let Some((b, by_time)) = self.current.as_mut() else {
+            let id = steps.first().map_or("", |s| s.episode_id.as_str());
+            return Err(self.format(format!("/step of episode {id} outside an episode")));
+        };
+        if !self.options.images && b.steps.is_empty() {
+            b.steps = steps;
+            return Ok(());
+        }
+        for (k, (t, step)) in times.into_iter().zip(steps.iter_mut()).enumerate() {
+            for (topic, img) in self.pending.remove(&t).unwrap_or_default() {
+                attach(step, topic, img);
+            }
+            // Images find their step by log time; without images nothing asks.
+            if self.options.images {
+                by_time.insert(t, b.steps.len() + k);
+            }
+        }
+        b.steps.append(&mut steps);
+        Ok(())
+    }
+}
+
+/// The next few chunks (and any loose records between them), in file order.
+fn read_units(raw: &mut RawMessages) -> Result<Vec<Unit>, McapError> {
+    let mut units = Vec::new();
+    let mut chunks = 0;
+    while chunks < CHUNKS_PER_BATCH {
+        let Some(unit) = raw.next_unit()? else {
+            break;
+        };
+        chunks += usize::from(matches!(unit, Unit::Chunk { .. }));
+        units.push(unit);
+    }
+    Ok(units)
+}
+
+/// The topics an episode read needs.
+fn wanted_topics(options: ReadOptions) -> Vec<&'static str> {
+    let mut wanted = vec![topics::EPISODE, topics::STEP, topics::SCENE];
+    if options.images {
+        wanted.extend([
+            topics::RGB,
+            topics::RGB_RAW,
+            topics::DEPTH,
+            topics::GOAL_IMAGE,
+            topics::MAP,
+        ]);
+    }
+    wanted
+}
+
+/// Decodes one unit of the stream: a chunk into its records, in order.
+fn decode_unit(
+    unit: Unit,
+    topics: &BTreeMap<u16, String>,
+    wanted: &[&str],
+    images: bool,
+) -> Vec<Item> {
+    match unit {
+        Unit::Channel(id, topic) => vec![Item::Channel(id, topic)],
+        Unit::Message(m) => {
+            let mut out = Vec::new();
+            if let Some(d) = decode(&m.topic, &m.header, &m.data, images) {
+                push_decoded(&mut out, d);
+            }
+            out
+        }
+        Unit::Chunk { header, data, read } => {
+            let mut out = Vec::new();
+            let bad = |what: String| {
+                Item::Bad(format!("a bad chunk within the first {read} bytes: {what}"))
+            };
+            let bytes = match decompress(&header, &data) {
+                Ok(b) => b,
+                Err(e) => return vec![bad(e)],
+            };
+            // Channels defined inside this chunk, on top of those known before the batch.
+            let mut local: BTreeMap<u16, String> = BTreeMap::new();
+            let mut pos = 0usize;
+            while pos < bytes.len() {
+                let Some(head) = bytes.get(pos..pos + 9) else {
+                    out.push(bad(format!("a torn record at chunk byte {pos}")));
+                    break;
+                };
+                let op = head[0];
+                let len = u64::from_le_bytes([
+                    head[1], head[2], head[3], head[4], head[5], head[6], head[7], head[8],
+                ]);
+                let Some(body) = usize::try_from(len)
+                    .ok()
+                    .and_then(|len| bytes.get(pos + 9..(pos + 9).checked_add(len)?))
+                else {
+                    out.push(bad(format!("a torn record at chunk byte {pos}")));
+                    break;
+                };
+                pos += 9 + body.len();
+                // Messages on unwanted channels are skipped unparsed (a message record starts
+                // with its channel id, u16 little-endian).
+                if op == ::mcap::records::op::MESSAGE && body.len() >= 2 {
+                    let channel = u16::from_le_bytes([body[0], body[1]]);
+                    let topic = local.get(&channel).or_else(|| topics.get(&channel));
+                    if topic.is_some_and(|t| !wanted.contains(&t.as_str())) {
+                        continue;
+                    }
+                }
+                match ::mcap::parse_record(op, body) {
+                    Ok(Record::Channel(c)) => {
+                        local.insert(c.id, c.topic.clone());
+                        out.push(Item::Channel(c.id, c.topic.clone()));
+                    }
+                    Ok(Record::Message { header, data }) => {
+                        let topic = local
+                            .get(&header.channel_id)
+                            .or_else(|| topics.get(&header.channel_id));
+                        match topic {
+                            Some(t) => {
+                                if let Some(d) = decode(t, &header, &data, images) {
+                                    push_decoded(&mut out, d);
+                                }
+                            }
+                            None => out.push(Item::Later(RawMessage {
+                                topic: String::new(),
+                                header,
+                                data: data.into_owned(),
+                            })),
+                        }
+                    }
+                    Ok(_) => {}
+                    Err(e) => {
+                        out.push(bad(format!("a bad record at chunk byte {pos}: {e}")));
+                        break;
+                    }
+                }
+            }
+            out
+        }
+    }
+}
+
+/// Appends a decoded message, a step to the run of steps before it.
+fn push_decoded(out: &mut Vec<Item>, d: Decoded) {
+    match d.body {
+        Ok(Body::Step(step)) => match out.last_mut() {
+            Some(Item::Steps(times, steps)) => {
+                times.push(d.time);
+                steps.push(*step);
+            }
+            _ => out.push(Item::Steps(vec![d.time], vec![*step])),
+        },
+        body => out.push(Item::Message(Decoded { body, ..d })),
+    }
+}
+
+/// A chunk's records, uncompressed.
+fn decompress<'a>(header: &ChunkHeader, data: &'a [u8]) -> Result<Cow<'a, [u8]>, String> {
+    if header.uncompressed_size > MAX_CHUNK_BYTES {
+        return Err(format!(
+            "it claims {} bytes uncompressed, more than the {MAX_CHUNK_BYTES} allowed",
+            header.uncompressed_size
+        ));
+    }
+    let size = header.uncompressed_size as usize;
+    let bytes: Vec<u8> = match header.compression.as_str() {
+        "" => return Ok(Cow::Borrowed(data)),
+        "zstd" => {
+            thread_local! {
+                // One context per thread: making one per chunk costs as much as a small chunk.
+                static ZSTD: RefCell<Option<zstd::bulk::Decompressor<'static>>> =
+                    const { RefCell::new(None) };
+            }
+            ZSTD.with_borrow_mut(|d| {
+                let d = match d {
+                    Some(d) => d,
+                    None => {
+                        d.insert(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?)
+                    }
+                };
+                d.decompress(data, size).map_err(|e| format!("zstd: {e}"))
+            })?
+        }
+        "lz4" => {
+            let mut out = Vec::with_capacity(size);
+            lz4::Decoder::new(data)
+                .and_then(|mut d| d.read_to_end(&mut out))
+                .map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => return Err(format!("unsupported compression {other:?}")),
+    };
+    if bytes.len() != size {
+        return Err(format!(
+            "{} bytes uncompressed where its header says {size}",
+            bytes.len()
+        ));
+    }
+    Ok(Cow::Owned(bytes))
+}
+
+/// Decodes one message of a topic an episode read uses (its JSON, image or scene), with an
+/// error that names it; `None` for other topics.
+fn decode(topic: &str, header: &MessageHeader, data: &[u8], images: bool) -> Option<Decoded> {
+    let t = header.log_time;
+    let m = MessageRef {
+        topic,
+        time: t,
+        data,
+    };
+    // The topic as its constant, so that decoded messages carry no string of their own.
+    let topic = [
+        topics::EPISODE,
+        topics::STEP,
+        topics::SCENE,
+        topics::RGB,
+        topics::RGB_RAW,
+        topics::DEPTH,
+        topics::GOAL_IMAGE,
+        topics::MAP,
+    ]
+    .into_iter()
+    .find(|t| *t == topic)?;
+    let body = match topic {
+        topics::EPISODE => serde_json::from_slice(data)
+            .map(Body::Episode)
+            .map_err(|e| format!("/episode message at log time {t}: {e}")),
+        topics::STEP => serde_json::from_slice(data)
+            .map(Body::Step)
+            .map_err(|e| format!("/step message at log time {t}: {e}")),
+        topics::RGB | topics::RGB_RAW | topics::DEPTH | topics::GOAL_IMAGE | topics::MAP
+            if images =>
+        {
+            decode_image(&m).map(Body::Image)
+        }
+        topics::SCENE => decode_scene(&m).map(Body::Scene),
+        _ => return None,
+    };
+    Some(Decoded {
+        topic,
+        time: t,
+        body,
+    })
 }
 
 impl Iterator for McapEpisodes {
@@ -364,9 +727,9 @@ fn attach(step: &mut StepRecord, topic: &str, img: ImageData) {
 
 /// The scene's labelled boxes from `/scene` (as `mcap_writer` writes them: walls translucent
 /// and unlabelled, each other cube followed in order by its label).
-fn decode_scene(m: &RawMessage) -> Result<Vec<crate::schema::SceneBox>, String> {
-    let u = fg::SceneUpdate::decode(m.data.as_slice())
-        .map_err(|e| format!("{} at log time {}: {e}", m.topic, m.header.log_time))?;
+fn decode_scene(m: &MessageRef<'_>) -> Result<Vec<crate::schema::SceneBox>, String> {
+    let u = fg::SceneUpdate::decode(m.data)
+        .map_err(|e| format!("{} at log time {}: {e}", m.topic, m.time))?;
     let mut out = Vec::new();
     for ent in &u.entities {
         let mut labels = ent.texts.iter().map(|t| t.text.clone());
@@ -394,12 +757,11 @@ fn decode_scene(m: &RawMessage) -> Result<Vec<crate::schema::SceneBox>, String> 
     Ok(out)
 }
 
-fn decode_image(m: &RawMessage) -> Result<ImageData, String> {
-    let at =
-        |e: &dyn std::fmt::Display| format!("{} at log time {}: {e}", m.topic, m.header.log_time);
-    match m.topic.as_str() {
+fn decode_image(m: &MessageRef<'_>) -> Result<ImageData, String> {
+    let at = |e: &dyn std::fmt::Display| format!("{} at log time {}: {e}", m.topic, m.time);
+    match m.topic {
         topics::RGB | topics::MAP | topics::GOAL_IMAGE => {
-            let img = fg::CompressedImage::decode(m.data.as_slice()).map_err(|e| at(&e))?;
+            let img = fg::CompressedImage::decode(m.data).map_err(|e| at(&e))?;
             let bytes = img.data.to_vec();
             let size = image::ImageReader::new(std::io::Cursor::new(&bytes))
                 .with_guessed_format()
@@ -420,7 +782,7 @@ fn decode_image(m: &RawMessage) -> Result<ImageData, String> {
             })
         }
         _ => {
-            let img = fg::RawImage::decode(m.data.as_slice()).map_err(|e| at(&e))?;
+            let img = fg::RawImage::decode(m.data).map_err(|e| at(&e))?;
             match img.encoding.as_str() {
                 "rgb8" => Ok(ImageData::Rgb {
                     width: img.width,
@@ -562,5 +924,108 @@ mod tests {
         std::fs::write(&path, b"hello, this is not an mcap file at all").unwrap();
         let e = read_episodes(&path, ReadOptions::default()).unwrap_err();
         assert!(e.to_string().contains("x.mcap"), "{e}");
+    }
+
+    /// `from`'s messages written again with other writer options (channels without schemas:
+    /// the reader goes by topic).
+    fn rewrite(from: &Path, to: &Path, options: ::mcap::WriteOptions) {
+        let mut raw = RawMessages::open(from).unwrap();
+        let file = std::io::BufWriter::new(File::create(to).unwrap());
+        let mut w = options.create(file).unwrap();
+        let mut channels = BTreeMap::new();
+        while let Some(m) = raw.next_message().unwrap() {
+            let id = *channels.entry(m.topic.clone()).or_insert_with(|| {
+                w.add_channel(0, &m.topic, "json", &BTreeMap::new())
+                    .unwrap()
+            });
+            let header = MessageHeader {
+                channel_id: id,
+                ..m.header
+            };
+            w.write_to_known_channel(&header, &m.data).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn many_chunks_uncompressed_lz4_and_unchunked_files_read_the_same() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        // More episodes (one chunk each) than a batch holds, so batches follow one another.
+        let eps: Vec<_> = (0..2 * CHUNKS_PER_BATCH as u32 + 3)
+            .map(|i| fixture::episode("s/0", i, 1 + i % 7))
+            .collect();
+        write(&path, &eps);
+        let want = read_episodes(&path, ReadOptions { images: true }).unwrap();
+        assert_eq!(want.len(), eps.len());
+        for (got, written) in want.iter().zip(&eps) {
+            assert_eq!(got.steps.len(), written.steps.len());
+            assert_eq!(got.steps[0].rgb, written.steps[0].rgb, "images come back");
+        }
+        for (name, options) in [
+            ("plain", ::mcap::WriteOptions::new().compression(None)),
+            (
+                "lz4",
+                ::mcap::WriteOptions::new()
+                    .compression(Some(::mcap::Compression::Lz4))
+                    .chunk_size(Some(4096)),
+            ),
+            ("unchunked", ::mcap::WriteOptions::new().use_chunks(false)),
+        ] {
+            let other = dir.path().join(format!("{name}.mcap"));
+            rewrite(&path, &other, options);
+            for images in [true, false] {
+                let got = read_episodes(&other, ReadOptions { images }).unwrap();
+                let want = read_episodes(&path, ReadOptions { images }).unwrap();
+                assert!(got == want, "{name}, images {images}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_corrupt_chunk_keeps_the_episodes_before_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 6)).collect();
+        let mut w = McapWriter::create(&path).unwrap();
+        w.write(&eps[0]).unwrap();
+        let first = std::fs::metadata(&path).unwrap().len() as usize;
+        w.write(&eps[1]).unwrap();
+        let second = std::fs::metadata(&path).unwrap().len() as usize;
+        w.write(&eps[2]).unwrap();
+        w.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        // The second chunk starts where the first episode's bytes end; its zstd frame follows a
+        // 53-byte record head (opcode, length, times, sizes, CRC, "zstd", compressed size).
+        let frame = first + 53;
+        for (at, compressed_stream_broken) in [(frame, true), ((first + second) / 2, false)] {
+            let mut bytes = bytes.clone();
+            for b in &mut bytes[at..at + 16] {
+                *b ^= 0x5a;
+            }
+            let bad = dir.path().join("bad.mcap");
+            std::fs::write(&bad, &bytes).unwrap();
+            let mut r = McapEpisodes::open(&bad, ReadOptions { images: true }).unwrap();
+            let one = r
+                .next_episode()
+                .unwrap()
+                .expect("the first episode is intact");
+            assert_eq!(one.steps, eps[0].steps);
+            match r.next_episode() {
+                // A broken compressed stream cuts the file there, saying where.
+                Ok(None) => {
+                    assert!(r.truncated());
+                    let why = r.cut().unwrap();
+                    assert!(why.contains("bad chunk within the first"), "{why}");
+                }
+                // Scrambled literals still decompress, to messages that do not decode: an
+                // error naming the file.
+                Err(e) => {
+                    assert!(!compressed_stream_broken, "{e}");
+                    assert!(e.to_string().contains("bad.mcap"), "{e}");
+                }
+                Ok(Some(_)) => panic!("a scrambled episode came back at byte {at}"),
+            }
+        }
     }
 }
