@@ -258,6 +258,8 @@ pub struct McapEpisodes {
     bad_chunk: Option<String>,
     /// The units read while the previous ones were decoding.
     ahead: Option<Result<Vec<Unit>, McapError>>,
+    /// Episodes returned so far.
+    complete: usize,
 }
 
 struct EpisodeRecordBuilder {
@@ -320,6 +322,7 @@ impl McapEpisodes {
             ready: VecDeque::new(),
             bad_chunk: None,
             ahead: None,
+            complete: 0,
         })
     }
 
@@ -383,7 +386,15 @@ impl McapEpisodes {
                         return Ok(None);
                     }
                 };
+                // After good episodes, a message that does not decode is damage: the file is cut
+                // there. Before any, it is more likely a file in another schema: an error.
+                if let (Err(e), true) = (&decoded.body, self.complete > 0) {
+                    self.bad_chunk = Some(format!("a message that does not decode: {e}"));
+                    self.ready.clear();
+                    return Ok(None);
+                }
                 if let Some(ep) = self.assemble(decoded)? {
+                    self.complete += 1;
                     return Ok(Some(ep));
                 }
             }
@@ -583,7 +594,10 @@ fn decode_unit(
                             .or_else(|| topics.get(&header.channel_id));
                         match topic {
                             Some(t) => {
-                                if let Some(d) = decode(t, &header, &data, images) {
+                                if let Some(mut d) = decode(t, &header, &data, images) {
+                                    d.body = d.body.map_err(|e| {
+                                        format!("{e} (in the chunk within the first {read} bytes)")
+                                    });
                                     push_decoded(&mut out, d);
                                 }
                             }
@@ -1012,20 +1026,51 @@ mod tests {
                 .expect("the first episode is intact");
             assert_eq!(one.steps, eps[0].steps);
             match r.next_episode() {
-                // A broken compressed stream cuts the file there, saying where.
+                // The file is cut there, saying where: a broken compressed stream, or scrambled
+                // literals that still decompress, to records that are torn or do not decode.
                 Ok(None) => {
                     assert!(r.truncated());
                     let why = r.cut().unwrap();
-                    assert!(why.contains("bad chunk within the first"), "{why}");
+                    let chunk = why.contains("a bad chunk within the first");
+                    let message = why.contains("a message that does not decode");
+                    assert!(why.contains("bytes") && (chunk || message), "{why}");
+                    assert!(chunk || !compressed_stream_broken, "{why}");
                 }
-                // Scrambled literals still decompress, to messages that do not decode: an
-                // error naming the file.
-                Err(e) => {
-                    assert!(!compressed_stream_broken, "{e}");
-                    assert!(e.to_string().contains("bad.mcap"), "{e}");
-                }
-                Ok(Some(_)) => panic!("a scrambled episode came back at byte {at}"),
+                other => panic!("scrambled at byte {at}: {:?}", other.map(|e| e.is_some())),
             }
         }
+    }
+
+    #[test]
+    fn a_step_in_another_schema_is_an_error_naming_the_message() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("other.mcap");
+        let file = std::io::BufWriter::new(File::create(&path).unwrap());
+        let mut w = ::mcap::WriteOptions::new().create(file).unwrap();
+        let episode = w
+            .add_channel(0, topics::EPISODE, "json", &BTreeMap::new())
+            .unwrap();
+        let step = w
+            .add_channel(0, topics::STEP, "json", &BTreeMap::new())
+            .unwrap();
+        let start = EpisodeMessage::Start(Box::new(fixture::episode("s/0", 0, 1).start));
+        let header = |channel_id, log_time| MessageHeader {
+            channel_id,
+            sequence: 0,
+            log_time,
+            publish_time: log_time,
+        };
+        w.write_to_known_channel(&header(episode, 0), &serde_json::to_vec(&start).unwrap())
+            .unwrap();
+        w.write_to_known_channel(&header(step, 7), br#"{"step": 0}"#)
+            .unwrap();
+        w.finish().unwrap();
+        drop(w);
+        let e = read_episodes(&path, ReadOptions::default()).unwrap_err();
+        let said = e.to_string();
+        assert!(
+            said.contains("other.mcap") && said.contains("/step message at log time 7"),
+            "{said}"
+        );
     }
 }
