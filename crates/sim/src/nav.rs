@@ -31,9 +31,6 @@ pub struct NavGrid {
     w: usize,
     h: usize,
     free: Vec<bool>,
-    /// `free` with a one-cell blocked border, `(w + 2) × (h + 2)`: the line-of-sight walk then
-    /// needs no bounds tests, since it stops at the border before it could leave the grid.
-    bordered: Vec<bool>,
     component: Vec<u32>,
     component_sizes: Vec<u32>,
 }
@@ -74,10 +71,6 @@ impl NavGrid {
                 }
             }
         }
-        let mut bordered = vec![false; (w + 2) * (h + 2)];
-        for z in 0..h {
-            bordered[(z + 1) * (w + 2) + 1..][..w].copy_from_slice(&free[z * w..][..w]);
-        }
         let mut grid = Self {
             radius,
             height,
@@ -85,7 +78,6 @@ impl NavGrid {
             w,
             h,
             free,
-            bordered,
             component: Vec::new(),
             component_sizes: Vec::new(),
         };
@@ -243,49 +235,16 @@ impl NavGrid {
         best.map(|(_, i)| i)
     }
 
-    /// True when the straight segment `a`–`b` crosses only navigable cells (exact cell walk).
-    pub fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
-        let walk = self.walk(a, b);
-        let ((x, z), (xe, ze)) = (walk.start, walk.end);
-        if !self.inside(x, z) {
-            return false;
-        }
-        if !self.inside(xe, ze) {
-            return self.checked_walk(&walk);
-        }
-        // Both ends inside: walk the bordered grid by index, with the same float steps as
-        // `checked_walk` (so the same cells and the same answer) but no bounds tests.
-        let stride = (self.w + 2) as isize;
-        let mut i = (z + 1) * stride + x + 1;
-        let end = (ze + 1) * stride + xe + 1;
-        let (step_x, step_z) = (walk.step.0, walk.step.1 * stride);
-        let ((mut tx, mut tz), (tdx, tdz)) = (walk.t, walk.dt);
-        for _ in 0..=walk.n {
-            if !self.bordered[i as usize] {
-                return false;
-            }
-            if i == end {
-                return true;
-            }
-            // Branch-free: which way a diagonal walk steps next is a coin toss to the predictor.
-            let along_x = tx < tz;
-            tx = if along_x { tx + tdx } else { tx };
-            tz = if along_x { tz } else { tz + tdz };
-            i += if along_x { step_x } else { step_z };
-        }
-        true
-    }
-
     fn inside(&self, x: isize, z: isize) -> bool {
         x >= 0 && z >= 0 && (x as usize) < self.w && (z as usize) < self.h
     }
 
-    /// The cells of segment `a`–`b` as an Amanatides–Woo walk.
-    fn walk(&self, a: Vec2, b: Vec2) -> Walk {
+    /// True when the straight segment `a`–`b` crosses only navigable cells (exact cell walk).
+    pub fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
         let inv = 1.0 / NAV_RES;
         let ga = (a - self.origin) * inv;
         let gb = (b - self.origin) * inv;
-        let (x, z) = (ga.x.floor() as isize, ga.y.floor() as isize);
+        let (mut x, mut z) = (ga.x.floor() as isize, ga.y.floor() as isize);
         let (xe, ze) = (gb.x.floor() as isize, gb.y.floor() as isize);
         let d = gb - ga;
         let sx: isize = if d.x > 0.0 { 1 } else { -1 };
@@ -300,36 +259,26 @@ impl NavGrid {
         } else {
             f32::INFINITY
         };
-        let tx = if d.x > 0.0 {
+        let mut tx = if d.x > 0.0 {
             ((x + 1) as f32 - ga.x) / d.x
         } else if d.x < 0.0 {
             (x as f32 - ga.x) / d.x
         } else {
             f32::INFINITY
         };
-        let tz = if d.y > 0.0 {
+        let mut tz = if d.y > 0.0 {
             ((z + 1) as f32 - ga.y) / d.y
         } else if d.y < 0.0 {
             (z as f32 - ga.y) / d.y
         } else {
             f32::INFINITY
         };
-        Walk {
-            start: (x, z),
-            end: (xe, ze),
-            step: (sx, sz),
-            t: (tx, tz),
-            dt: (tdx, tdz),
-            n: (xe - x).unsigned_abs() + (ze - z).unsigned_abs(),
-        }
-    }
-
-    /// A walk with a bounds test at every cell (for segments that end outside the grid).
-    fn checked_walk(&self, walk: &Walk) -> bool {
-        let ((mut x, mut z), (xe, ze), (sx, sz)) = (walk.start, walk.end, walk.step);
-        let ((mut tx, mut tz), (tdx, tdz)) = (walk.t, walk.dt);
-        for _ in 0..=walk.n {
-            if !self.inside(x, z) || !self.free[z as usize * self.w + x as usize] {
+        let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
+        for _ in 0..=n {
+            if x < 0 || z < 0 || x as usize >= self.w || z as usize >= self.h {
+                return false;
+            }
+            if !self.free[z as usize * self.w + x as usize] {
                 return false;
             }
             if x == xe && z == ze {
@@ -345,17 +294,6 @@ impl NavGrid {
         }
         true
     }
-}
-
-/// A grid walk along a segment: start and end cells, the step signs, the segment parameters of
-/// the next x and z cell boundaries and their spacing, and the number of steps to the end cell.
-struct Walk {
-    start: (isize, isize),
-    end: (isize, isize),
-    step: (isize, isize),
-    t: (f32, f32),
-    dt: (f32, f32),
-    n: usize,
 }
 
 /// Geodesic distances from every navigable cell to the nearest of a set of goal points.
@@ -884,26 +822,6 @@ mod tests {
             .map(|_| nav.cell_center(cells[rng.below(cells.len())]) + jitter(&mut rng))
             .collect();
         (nav, points)
-    }
-
-    #[test]
-    fn bordered_walk_agrees_with_the_checked_walk() {
-        let (nav, points) = house();
-        let mut seen = [0usize; 2];
-        for a in &points {
-            for b in &points {
-                let fast = nav.line_of_sight(*a, *b);
-                assert_eq!(fast, nav.checked_walk(&nav.walk(*a, *b)), "{a:?} → {b:?}");
-                seen[usize::from(fast)] += 1;
-            }
-        }
-        assert!(
-            seen[0] > 100 && seen[1] > 100,
-            "both answers occur: {seen:?}"
-        );
-        // Segments leaving the grid are blocked.
-        assert!(!nav.line_of_sight(points[0], Vec2::new(-100.0, 0.0)));
-        assert!(!nav.line_of_sight(Vec2::new(-100.0, 0.0), points[0]));
     }
 
     #[test]
