@@ -170,17 +170,19 @@ pub fn write_table(path: &Path, rows: &[EpisodeRow]) -> Result<(), TableError> {
         path: tmp.clone(),
         source,
     };
-    let file = File::create(&tmp).map_err(io)?;
-    // Rewritten after every episode: min/max statistics but no distinct counts, and no
-    // compression (a row is a few hundred bytes), keep that cheap.
-    ParquetWriter::new(file)
+    let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
+    // Rewritten after every episode: min/max statistics but no distinct counts, no compression
+    // (a row is a few hundred bytes), one thread and buffered writes keep that cheap.
+    ParquetWriter::new(&mut file)
         .with_compression(ParquetCompression::Uncompressed)
         .with_statistics(StatisticsOptions {
             distinct_count: false,
             ..Default::default()
         })
+        .set_parallel(false)
         .finish(&mut df)
         .map_err(pe)?;
+    std::io::Write::flush(&mut file).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(|source| TableError::Io {
         path: path.to_path_buf(),
         source,

@@ -45,9 +45,12 @@ impl TopDownMap {
         let h = (b.depth() * ppm).ceil() as u32 + 1;
         let mut image = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
         let origin = b.min;
-        for py in 0..h {
-            for px in 0..w {
-                let p = origin + Vec2::new((px as f32 + 0.5) / ppm, (py as f32 + 0.5) / ppm);
+        // Pixel centres' coordinates, once per column and per row (the same values as per pixel).
+        let xs: Vec<f32> = (0..w).map(|px| (px as f32 + 0.5) / ppm).collect();
+        let ys: Vec<f32> = (0..h).map(|py| (py as f32 + 0.5) / ppm).collect();
+        for (py, &y) in (0..h).zip(&ys) {
+            for (px, &x) in (0..w).zip(&xs) {
+                let p = origin + Vec2::new(x, y);
                 if let Some(r) = geo.room_at(p) {
                     let mut c = geo.room_type(r).map_color();
                     if let Some(nav) = nav
