@@ -315,7 +315,8 @@ struct Sweep {
     anchor: Vec<u32>,
     anchors: Vec<(Vec2, f32)>,
     /// The anchor made of a settled cell itself, once some cell needed it.
-    cell_anchor: Vec<u32>,
+    /// (Sparse: few cells become anchors, and an unfinished sweep keeps this.)
+    cell_anchor: std::collections::HashMap<u32, u32>,
     closed: Vec<bool>,
     heap: BinaryHeap<Item>,
     /// Islands holding a goal: cells of other islands are never reached.
@@ -366,7 +367,7 @@ impl DistanceField {
             dist: vec![f32::INFINITY; n],
             anchor: vec![u32::MAX; n],
             anchors: Vec::new(),
-            cell_anchor: vec![u32::MAX; n],
+            cell_anchor: std::collections::HashMap::new(),
             closed: vec![false; n],
             heap: BinaryHeap::new(),
             goal_components: Vec::new(),
@@ -513,11 +514,12 @@ impl Sweep {
                     }
                     let direct = self.dist[nb] + (pc - grid.cell_center(nb)).length();
                     if direct < best.0 {
-                        if self.cell_anchor[nb] == u32::MAX {
-                            self.cell_anchor[nb] = self.anchors.len() as u32;
+                        let next = self.anchors.len() as u32;
+                        let a = *self.cell_anchor.entry(nb as u32).or_insert(next);
+                        if a == next {
                             self.anchors.push((grid.cell_center(nb), self.dist[nb]));
                         }
-                        best = (direct, self.cell_anchor[nb]);
+                        best = (direct, a);
                     }
                 }
                 if best.1 == u32::MAX {
@@ -572,7 +574,7 @@ impl Sweep {
             }
         }
         self.done = true;
-        self.cell_anchor = Vec::new();
+        self.cell_anchor = std::collections::HashMap::new();
         self.heap = BinaryHeap::new();
     }
 
