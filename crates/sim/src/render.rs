@@ -109,10 +109,6 @@ pub struct Renderer {
     row_k: Vec<f32>,
     plane_s: Vec<f32>,
     plane_lit: Vec<u32>,
-    // Column-major images: columns are drawn top to bottom into contiguous memory, then transposed.
-    cm_rgb: Vec<u8>,
-    cm_depth: Vec<f32>,
-    cm_sem: Vec<u16>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -147,33 +143,6 @@ fn put_rgb(px: &mut [u8], base: [u8; 3], t: u8, lit: u32) {
     px[2] = ((u32::from(base[2]) * k) >> 16) as u8;
 }
 
-/// Copies a column-major `src` (h × w, `K` values a pixel) into row-major `dst`, in blocks.
-fn transpose<T: Copy, const K: usize>(src: &[T], dst: &mut [T], w: usize, h: usize) {
-    const B: usize = 16;
-    let n = w * h * K;
-    assert!(
-        src.len() >= n && dst.len() >= n,
-        "transpose buffers smaller than the image"
-    );
-    for c0 in (0..w).step_by(B) {
-        let c1 = (c0 + B).min(w);
-        for r in 0..h {
-            let drow = &mut dst[r * w * K..(r + 1) * w * K];
-            for c in c0..c1 {
-                let s = (c * h + r) * K;
-                let d = c * K;
-                // SAFETY: c < w and r < h, so s + K <= w·h·K <= src.len() (asserted above) and
-                // d + K <= w·K = drow.len().
-                unsafe {
-                    for j in 0..K {
-                        *drow.get_unchecked_mut(d + j) = *src.get_unchecked(s + j);
-                    }
-                }
-            }
-        }
-    }
-}
-
 impl Renderer {
     /// A renderer with empty scratch buffers.
     pub fn new() -> Self {
@@ -199,15 +168,12 @@ impl Renderer {
         frame.semantic.clear();
         if outputs.rgb {
             frame.rgb.resize(n * 3, 0);
-            self.cm_rgb.resize(n * 3, 0);
         }
         if outputs.depth {
             frame.depth.resize(n, f32::INFINITY);
-            self.cm_depth.resize(n, f32::INFINITY);
         }
         if outputs.semantic {
             frame.semantic.resize(n, 0);
-            self.cm_sem.resize(n, 0);
         }
         if self.seen.len() != geo.prisms.len() {
             self.seen = vec![0; geo.prisms.len()];
@@ -249,14 +215,15 @@ impl Renderer {
             self.col_depth.fill(f32::INFINITY);
             let col_depth = &mut self.col_depth;
             let row_k = &self.row_k;
-            let base_px = col * h;
+            // Row-major output, written down the column: pixel r of this column is at r·w + col.
             let crgb: &mut [u8] = if outputs.rgb {
-                &mut self.cm_rgb[base_px * 3..(base_px + h) * 3]
+                &mut frame.rgb[col * 3..]
             } else {
                 &mut []
             };
+            let rgb_at = |r: usize| r * w * 3;
             let csem: &mut [u16] = if outputs.semantic {
-                &mut self.cm_sem[base_px..base_px + h]
+                &mut frame.semantic[col..]
             } else {
                 &mut []
             };
@@ -304,10 +271,10 @@ impl Renderer {
                             col_depth[r] = s;
                             if outputs.rgb {
                                 let t = Material::sample_texels(tile, tu, a - r as f32 * b);
-                                put_rgb(&mut crgb[r * 3..r * 3 + 3], base, t, lit);
+                                put_rgb(&mut crgb[rgb_at(r)..rgb_at(r) + 3], base, t, lit);
                             }
                             if outputs.semantic {
-                                csem[r] = sem;
+                                csem[r * w] = sem;
                             }
                         }
                     }
@@ -345,10 +312,15 @@ impl Renderer {
                     if outputs.rgb {
                         let p = pos + dir * s;
                         let t = Material::sample_texels(tile, p.x * tpm, p.y * tpm);
-                        put_rgb(&mut crgb[r * 3..r * 3 + 3], base, t, fixed(lit * fog(s)));
+                        put_rgb(
+                            &mut crgb[rgb_at(r)..rgb_at(r) + 3],
+                            base,
+                            t,
+                            fixed(lit * fog(s)),
+                        );
                     }
                     if outputs.semantic {
-                        csem[r] = sem;
+                        csem[r * w] = sem;
                     }
                 }
             }
@@ -357,7 +329,7 @@ impl Renderer {
             // is black, id 0, infinitely far. One pass writes all three outputs.
             let floor_ids = (geo.room_semantic_id(0, 0), geo.room_semantic_id(0, 2));
             let cdepth: &mut [f32] = if outputs.depth {
-                &mut self.cm_depth[base_px..base_px + h]
+                &mut frame.depth[col..]
             } else {
                 &mut []
             };
@@ -365,7 +337,7 @@ impl Renderer {
                 let d = col_depth[r];
                 if d.is_finite() {
                     if outputs.depth {
-                        cdepth[r] = d;
+                        cdepth[r * w] = d;
                     }
                     continue;
                 }
@@ -377,23 +349,23 @@ impl Renderer {
                 };
                 let Some(ri) = room else {
                     if outputs.depth {
-                        cdepth[r] = f32::INFINITY;
+                        cdepth[r * w] = f32::INFINITY;
                     }
                     if outputs.rgb {
-                        crgb[r * 3..r * 3 + 3].fill(0);
+                        crgb[rgb_at(r)..rgb_at(r) + 3].fill(0);
                     }
                     if outputs.semantic {
-                        csem[r] = 0;
+                        csem[r * w] = 0;
                     }
                     continue;
                 };
                 let floor = row_k[r] > 0.0;
                 if outputs.depth {
-                    cdepth[r] = s;
+                    cdepth[r * w] = s;
                 }
                 if outputs.semantic {
                     // Room ids run floor, wall, ceiling: 3 a room.
-                    csem[r] = if floor { floor_ids.0 } else { floor_ids.1 } + 3 * ri as u16;
+                    csem[r * w] = if floor { floor_ids.0 } else { floor_ids.1 } + 3 * ri as u16;
                 }
                 if outputs.rgb {
                     let p = pos + dir * s;
@@ -408,18 +380,14 @@ impl Renderer {
                         (ceiling_color, ceiling_tile, 1.0)
                     };
                     let t = Material::sample_texels(tile, p.x * tpm, p.y * tpm);
-                    put_rgb(&mut crgb[r * 3..r * 3 + 3], base, t, self.plane_lit[r]);
+                    put_rgb(
+                        &mut crgb[rgb_at(r)..rgb_at(r) + 3],
+                        base,
+                        t,
+                        self.plane_lit[r],
+                    );
                 }
             }
-        }
-        if outputs.rgb {
-            transpose::<u8, 3>(&self.cm_rgb, &mut frame.rgb, w, h);
-        }
-        if outputs.depth {
-            transpose::<f32, 1>(&self.cm_depth, &mut frame.depth, w, h);
-        }
-        if outputs.semantic {
-            transpose::<u16, 1>(&self.cm_sem, &mut frame.semantic, w, h);
         }
     }
 
