@@ -1,7 +1,8 @@
 //! The main job's speed: the random and oracle agents at configuration A (ImageNav, 128×128), one or two threads,
 //! without recording and recording to the `.rrd`, the `.mcap` and the table. Throughput is in
-//! steps (observations recorded); episode setup (house, navigable area, goal distance field)
-//! is part of every episode, as in a real run, but building the episode list is not.
+//! steps (observations recorded); episode setup (house, navigable area, as much of the goal's
+//! distance field as the episode reads) is part of every episode, as in a real run, but building
+//! the episode list is not.
 //!
 //! `cargo bench --profile dev --bench eval`
 
