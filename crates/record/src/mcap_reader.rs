@@ -997,6 +997,28 @@ mod tests {
     }
 
     #[test]
+    fn episodes_are_the_same_whatever_the_thread_count() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let eps: Vec<_> = (0..3 * CHUNKS_PER_BATCH as u32)
+            .map(|i| fixture::episode("s/0", i, 2 + i % 5))
+            .collect();
+        write(&path, &eps);
+        let read_on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| read_episodes(&path, ReadOptions { images: true }).unwrap())
+        };
+        let one = read_on(1);
+        assert_eq!(one.len(), eps.len());
+        for threads in [2, 5] {
+            assert!(read_on(threads) == one, "{threads} threads");
+        }
+    }
+
+    #[test]
     fn a_corrupt_chunk_keeps_the_episodes_before_it() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.mcap");
