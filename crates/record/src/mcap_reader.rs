@@ -260,6 +260,8 @@ pub struct McapEpisodes {
     ahead: Option<Result<Vec<Unit>, McapError>>,
     /// Episodes returned so far.
     complete: usize,
+    /// The topics read (see [`wanted_topics`]).
+    wanted: Vec<&'static str>,
 }
 
 struct EpisodeRecordBuilder {
@@ -312,7 +314,8 @@ impl McapEpisodes {
     /// Opens a file.
     pub fn open(path: &Path, options: ReadOptions) -> Result<Self, McapError> {
         let mut raw = RawMessages::open_with(path, true)?;
-        raw.only(&wanted_topics(options));
+        let wanted = wanted_topics(options);
+        raw.only(&wanted);
         Ok(Self {
             raw,
             options,
@@ -323,6 +326,7 @@ impl McapEpisodes {
             bad_chunk: None,
             ahead: None,
             complete: 0,
+            wanted,
         })
     }
 
@@ -408,8 +412,7 @@ impl McapEpisodes {
             if units.is_empty() {
                 return Ok(None);
             }
-            let (topics, images) = (&self.topics, self.options.images);
-            let wanted = wanted_topics(self.options);
+            let (topics, wanted, images) = (&self.topics, &self.wanted, self.options.images);
             let raw = &mut self.raw;
             // Decode these while the next ones are read (their error, if any, comes after them).
             let (decoded, ahead) = rayon::join(
@@ -417,7 +420,7 @@ impl McapEpisodes {
                     use rayon::prelude::*;
                     units
                         .into_par_iter()
-                        .map(|u| decode_unit(u, topics, &wanted, images))
+                        .map(|u| decode_unit(u, topics, wanted, images))
                         .collect::<Vec<_>>()
                 },
                 || read_units(raw),

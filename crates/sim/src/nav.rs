@@ -322,7 +322,6 @@ struct Sweep {
     /// Islands holding a goal: cells of other islands are never reached.
     goal_components: Vec<u32>,
     done: bool,
-    w: usize,
 }
 
 #[derive(PartialEq, Clone, Debug)]
@@ -372,7 +371,6 @@ impl DistanceField {
             heap: BinaryHeap::new(),
             goal_components: Vec::new(),
             done: false,
-            w: grid.w,
         };
         for &g in goals {
             let Some(c) = grid
@@ -565,14 +563,9 @@ impl Sweep {
         }
     }
 
-    /// Ends the sweep: cells it never settled are unreachable; the bookkeeping is freed.
+    /// Ends the sweep (cells it never settled are unreachable, and `best` reads settled cells
+    /// only); the bookkeeping is freed.
     fn finish(&mut self) {
-        for i in 0..self.dist.len() {
-            if !self.closed[i] {
-                self.dist[i] = f32::INFINITY;
-                self.anchor[i] = u32::MAX;
-            }
-        }
         self.done = true;
         self.cell_anchor = std::collections::HashMap::new();
         self.heap = BinaryHeap::new();
@@ -591,10 +584,10 @@ impl Sweep {
         for dz in -reach..=reach {
             for dx in -reach..=reach {
                 let (cx, cz) = (x + dx, z + dz);
-                if cx < 0 || cz < 0 || cx as usize >= self.w || cz as usize >= grid.h {
+                if !grid.inside(cx, cz) {
                     continue;
                 }
-                let i = cz as usize * self.w + cx as usize;
+                let i = cz as usize * grid.w + cx as usize;
                 let a = self.anchor[i];
                 // Unsettled cells' anchors are provisional (and, once the sweep ends, unreachable).
                 if a == u32::MAX || !self.closed[i] {
