@@ -47,12 +47,17 @@ pub struct RawMessages {
     cut: Option<String>,
     footer: bool,
     done: bool,
+    /// Chunk mode (see [`Unit`]).
+    chunks: bool,
 }
 
 /// What the stream yields in chunk mode: a message outside any chunk, a channel, or a whole chunk
 /// still compressed.
 enum Unit {
     Message(RawMessage),
+    /// A message outside chunks whose channel this stream has not seen: it may have been
+    /// defined inside a chunk, which only the chunk's decoder reads.
+    Later(MessageHeader, Vec<u8>),
     Channel(u16, String),
     Chunk {
         header: ChunkHeader,
@@ -91,6 +96,7 @@ impl RawMessages {
             cut: None,
             footer: false,
             done: false,
+            chunks,
         })
     }
 
@@ -202,6 +208,9 @@ impl RawMessages {
                             }));
                         }
                         Record::Message { header, data } => {
+                            if self.chunks && !self.topics.contains_key(&header.channel_id) {
+                                return Ok(Some(Unit::Later(header, data.into_owned())));
+                            }
                             let topic =
                                 self.topics
                                     .get(&header.channel_id)
@@ -282,9 +291,9 @@ enum Item {
     /// Consecutive steps decoded without error, with their log times: moved into the episode
     /// whole, as one chunk usually holds one episode.
     Steps(Vec<u64>, Vec<StepRecord>),
-    /// A message on a channel defined in an earlier chunk of the same batch, decoded once the
-    /// batch's channels are known.
-    Later(RawMessage),
+    /// A message on a channel defined in an earlier chunk of the same batch (or, outside chunks,
+    /// in some chunk), decoded once the channels before it are known.
+    Later(MessageHeader, Vec<u8>),
     /// A chunk that could not be read: what and where.
     Bad(String),
 }
@@ -370,15 +379,14 @@ impl McapEpisodes {
                         self.add_steps(times, steps)?;
                         continue;
                     }
-                    Item::Later(m) => {
-                        let Some(topic) = self.topics.get(&m.header.channel_id).cloned() else {
+                    Item::Later(header, data) => {
+                        let Some(topic) = self.topics.get(&header.channel_id).cloned() else {
                             return Err(self.format(format!(
                                 "message on channel {} before the channel record",
-                                m.header.channel_id
+                                header.channel_id
                             )));
                         };
-                        let Some(d) = decode(&topic, &m.header, &m.data, self.options.images)
-                        else {
+                        let Some(d) = decode(&topic, &header, &data, self.options.images) else {
                             continue;
                         };
                         d
@@ -541,6 +549,7 @@ fn decode_unit(
 ) -> Vec<Item> {
     match unit {
         Unit::Channel(id, topic) => vec![Item::Channel(id, topic)],
+        Unit::Later(header, data) => vec![Item::Later(header, data)],
         Unit::Message(m) => {
             let mut out = Vec::new();
             if let Some(d) = decode(&m.topic, &m.header, &m.data, images) {
@@ -604,11 +613,7 @@ fn decode_unit(
                                     push_decoded(&mut out, d);
                                 }
                             }
-                            None => out.push(Item::Later(RawMessage {
-                                topic: String::new(),
-                                header,
-                                data: data.into_owned(),
-                            })),
+                            None => out.push(Item::Later(header, data.into_owned())),
                         }
                     }
                     Ok(_) => {}
@@ -1019,6 +1024,45 @@ mod tests {
         for threads in [2, 5] {
             assert!(read_on(threads) == one, "{threads} threads");
         }
+    }
+
+    #[test]
+    fn messages_outside_chunks_on_channels_defined_in_one_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let eps = [fixture::episode("s/0", 0, 3), fixture::episode("s/0", 1, 4)];
+        let mut w = McapWriter::create(&path).unwrap();
+        w.write(&eps[0]).unwrap();
+        let first = std::fs::metadata(&path).unwrap().len() as usize;
+        w.write(&eps[1]).unwrap();
+        w.finish().unwrap();
+        // The first episode's chunk (which defines the channels), then the second episode's
+        // messages as loose records, as another producer might write them.
+        let mut bytes = std::fs::read(&path).unwrap()[..first].to_vec();
+        let mut raw = RawMessages::open(&path).unwrap();
+        let mut ends = 0;
+        while let Some(m) = raw.next_message().unwrap() {
+            if ends >= 1 {
+                let mut body = Vec::new();
+                body.extend(m.header.channel_id.to_le_bytes());
+                body.extend(m.header.sequence.to_le_bytes());
+                body.extend(m.header.log_time.to_le_bytes());
+                body.extend(m.header.publish_time.to_le_bytes());
+                body.extend(&m.data);
+                bytes.push(::mcap::records::op::MESSAGE);
+                bytes.extend((body.len() as u64).to_le_bytes());
+                bytes.extend(body);
+            }
+            if m.topic == topics::EPISODE && m.data.windows(5).any(|w| w == b"\"end\"") {
+                ends += 1;
+            }
+        }
+        let mixed = dir.path().join("mixed.mcap");
+        std::fs::write(&mixed, &bytes).unwrap();
+        let want = read_episodes(&path, ReadOptions { images: true }).unwrap();
+        let got = read_episodes(&mixed, ReadOptions { images: true }).unwrap();
+        assert_eq!(got.len(), 2);
+        assert!(got == want);
     }
 
     #[test]
