@@ -243,6 +243,20 @@ fn project(pts: &[Vec2; 4], ax: Vec2) -> (f32, f32) {
     (lo, hi)
 }
 
+/// `v.floor() as isize` without the libm call that `floor` is on a baseline x86-64 build:
+/// the same value for every input, NaN and infinities included.
+#[inline]
+pub fn floor_isize(v: f32) -> isize {
+    let t = v as isize;
+    // Truncation rounds negatives up; step back one when it did (never for NaN or infinities,
+    // whose casts saturate or give 0 as floor's would).
+    if (t as f32) > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// Distance from `p` to the segment `a`–`b`.
 pub fn segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f32 {
     let ab = b - a;
@@ -293,6 +307,39 @@ pub fn quaternion_heading(q: [f32; 4]) -> f32 {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn floor_isize_is_floor_as_isize() {
+        let mut v: Vec<f32> = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999_8,
+            -2.999_999_8,
+            1e10,
+            -1e10,
+            3e19,
+            -3e19,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            8_388_607.5,
+            -8_388_607.5,
+            f32::MAX,
+            f32::MIN,
+        ];
+        let mut rng = crate::rng::Rng::new(1);
+        v.extend((0..10_000).map(|_| rng.range(-1000.0, 1000.0)));
+        for x in v {
+            assert_eq!(floor_isize(x), x.floor() as isize, "{x}");
+        }
+    }
+
     use super::*;
     use std::f32::consts::{FRAC_PI_2, PI};
 

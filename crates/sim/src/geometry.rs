@@ -2,7 +2,7 @@
 //! prisms along a ray, a raster of which room each floor point belongs to, and the semantic ids.
 
 use crate::category::Category;
-use crate::geom::{OrientedBox, Rect, Vec2};
+use crate::geom::{OrientedBox, Rect, Vec2, floor_isize};
 use crate::material::Material;
 use crate::room::RoomType;
 use crate::scene::{Scene, SceneError};
@@ -392,8 +392,8 @@ impl SceneGeometry {
         let inv = 1.0 / RAY_GRID;
         let gx = (origin.x - self.bounds.min.x) * inv;
         let gz = (origin.y - self.bounds.min.y) * inv;
-        let mut cx = gx.floor() as isize;
-        let mut cz = gz.floor() as isize;
+        let mut cx = floor_isize(gx);
+        let mut cz = floor_isize(gz);
         let step_x: isize = if dir.x > 0.0 { 1 } else { -1 };
         let step_z: isize = if dir.y > 0.0 { 1 } else { -1 };
         let dx = dir.x * inv;

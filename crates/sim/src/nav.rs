@@ -8,10 +8,10 @@
 //! the 8 grid directions (which would be up to 8% long).
 
 use std::cell::RefCell;
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use crate::geom::{Rect, Vec2};
+use crate::geom::{Rect, Vec2, floor_isize};
 use crate::geometry::SceneGeometry;
 
 /// Grid cell size, metres.
@@ -100,8 +100,11 @@ impl NavGrid {
             stack.push(start);
             while let Some(c) = stack.pop() {
                 size += 1;
-                let nbs: Vec<usize> = self.neighbors4(c).collect();
-                for nb in nbs {
+                let mut nbs = [usize::MAX; 4];
+                for (slot, nb) in nbs.iter_mut().zip(self.neighbors4(c)) {
+                    *slot = nb;
+                }
+                for nb in nbs.into_iter().take_while(|&nb| nb != usize::MAX) {
                     if self.free[nb] && self.component[nb] == u32::MAX {
                         self.component[nb] = label;
                         stack.push(nb);
@@ -133,18 +136,23 @@ impl NavGrid {
     /// World position of the centre of cell `i`.
     #[inline]
     pub fn cell_center(&self, i: usize) -> Vec2 {
-        self.origin
-            + Vec2::new(
-                ((i % self.w) as f32 + 0.5) * NAV_RES,
-                ((i / self.w) as f32 + 0.5) * NAV_RES,
-            )
+        self.center_at(i % self.w, i / self.w)
+    }
+
+    /// World position of the centre of the cell in column `x`, row `z` (no division, for the
+    /// sweep's inner loop).
+    #[inline]
+    fn center_at(&self, x: usize, z: usize) -> Vec2 {
+        self.origin + Vec2::new((x as f32 + 0.5) * NAV_RES, (z as f32 + 0.5) * NAV_RES)
     }
 
     /// The cell containing `p`, if inside the grid.
     #[inline]
     pub fn cell_of(&self, p: Vec2) -> Option<usize> {
-        let x = ((p.x - self.origin.x) / NAV_RES).floor();
-        let z = ((p.y - self.origin.y) / NAV_RES).floor();
+        // No floor() (a libm call here): for v >= 0 truncation is the floor, and v < 0 exactly
+        // when floor(v) < 0; NaN and infinities come out as they did with floor().
+        let x = (p.x - self.origin.x) / NAV_RES;
+        let z = (p.y - self.origin.y) / NAV_RES;
         if x < 0.0 || z < 0.0 || x as usize >= self.w || z as usize >= self.h {
             return None;
         }
@@ -213,8 +221,8 @@ impl NavGrid {
 
     /// The nearest navigable cell to `p` within `max_cells` cells (Chebyshev), if any.
     pub fn nearest_free(&self, p: Vec2, max_cells: usize) -> Option<usize> {
-        let x = ((p.x - self.origin.x) / NAV_RES).floor() as isize;
-        let z = ((p.y - self.origin.y) / NAV_RES).floor() as isize;
+        let x = floor_isize((p.x - self.origin.x) / NAV_RES);
+        let z = floor_isize((p.y - self.origin.y) / NAV_RES);
         let mut best: Option<(f32, usize)> = None;
         let m = max_cells as isize;
         for dz in -m..=m {
@@ -244,8 +252,8 @@ impl NavGrid {
         let inv = 1.0 / NAV_RES;
         let ga = (a - self.origin) * inv;
         let gb = (b - self.origin) * inv;
-        let (mut x, mut z) = (ga.x.floor() as isize, ga.y.floor() as isize);
-        let (xe, ze) = (gb.x.floor() as isize, gb.y.floor() as isize);
+        let (mut x, mut z) = (floor_isize(ga.x), floor_isize(ga.y));
+        let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
         let d = gb - ga;
         let sx: isize = if d.x > 0.0 { 1 } else { -1 };
         let sz: isize = if d.y > 0.0 { 1 } else { -1 };
@@ -318,27 +326,31 @@ struct Sweep {
     /// (Sparse: few cells become anchors, and an unfinished sweep keeps this.)
     cell_anchor: std::collections::HashMap<u32, u32>,
     closed: Vec<bool>,
-    heap: BinaryHeap<Item>,
+    /// Min-heap (by `Reverse`) of tentative cells.
+    heap: BinaryHeap<Reverse<Item>>,
     /// Islands holding a goal: cells of other islands are never reached.
     goal_components: Vec<u32>,
     done: bool,
 }
 
-#[derive(PartialEq, Clone, Debug)]
-struct Item(f32, usize);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
+/// A heap entry: a cell's tentative distance in the high 32 bits (non-negative floats order
+/// as their bits do) and the cell's index in the low ones, so that one integer comparison
+/// orders by distance and breaks ties by index, for determinism.
+#[derive(PartialEq, Eq, PartialOrd, Ord, Clone, Copy, Debug)]
+struct Item(u64);
+
+impl Item {
+    fn new(d: f32, c: usize) -> Self {
+        debug_assert!(d >= 0.0 && c <= u32::MAX as usize);
+        Item((u64::from(d.to_bits()) << 32) | c as u64)
     }
-}
-impl Ord for Item {
-    fn cmp(&self, other: &Self) -> Ordering {
-        // Min-heap on distance; ties broken by cell index for determinism.
-        other
-            .0
-            .total_cmp(&self.0)
-            .then_with(|| other.1.cmp(&self.1))
+
+    fn distance(self) -> f32 {
+        f32::from_bits((self.0 >> 32) as u32)
+    }
+
+    fn cell(self) -> usize {
+        (self.0 & u64::from(u32::MAX)) as usize
     }
 }
 
@@ -391,7 +403,7 @@ impl DistanceField {
             if d < sweep.dist[c] {
                 sweep.dist[c] = d;
                 sweep.anchor[c] = ai;
-                sweep.heap.push(Item(d, c));
+                sweep.heap.push(Reverse(Item::new(d, c)));
             }
             if let Some(k) = grid.component_of(c)
                 && !sweep.goal_components.contains(&k)
@@ -452,8 +464,8 @@ impl Sweep {
         if self.done {
             return;
         }
-        let x = ((p.x - grid.origin.x) / NAV_RES).floor() as isize;
-        let z = ((p.y - grid.origin.y) / NAV_RES).floor() as isize;
+        let x = floor_isize((p.x - grid.origin.x) / NAV_RES);
+        let z = floor_isize((p.y - grid.origin.y) / NAV_RES);
         for cz in z - QUERY_REACH..=z + QUERY_REACH {
             for cx in x - QUERY_REACH..=x + QUERY_REACH {
                 if !grid.inside(cx, cz) {
@@ -483,18 +495,20 @@ impl Sweep {
         }
         let (w, h) = (grid.w as isize, grid.h as isize);
         loop {
-            let Some(Item(d, c)) = self.heap.pop() else {
+            let Some(Reverse(item)) = self.heap.pop() else {
                 self.finish();
                 return false;
             };
+            let (d, c) = (item.distance(), item.cell());
             if self.closed[c] || d > self.dist[c] {
                 continue;
             }
-            let pc = grid.cell_center(c);
+            // One division per settled cell; neighbours' centres come from their coordinates.
+            let (cx, cz) = ((c % grid.w) as isize, (c / grid.w) as isize);
+            let pc = grid.center_at(cx as usize, cz as usize);
             let (ax, ad) = self.anchors[self.anchor[c] as usize];
             if !grid.line_of_sight(pc, ax) {
                 // The optimistic anchor is hidden: take the best closed neighbour's view instead.
-                let (cx, cz) = ((c % grid.w) as isize, (c / grid.w) as isize);
                 let mut best = (f32::INFINITY, u32::MAX);
                 for (dx, dz) in NEIGHBORS8 {
                     let (nx, nz) = (cx + dx, cz + dz);
@@ -510,12 +524,13 @@ impl Sweep {
                     if via < best.0 && grid.line_of_sight(pc, nax) {
                         best = (via, self.anchor[nb]);
                     }
-                    let direct = self.dist[nb] + (pc - grid.cell_center(nb)).length();
+                    let nc = grid.center_at(nx as usize, nz as usize);
+                    let direct = self.dist[nb] + (pc - nc).length();
                     if direct < best.0 {
                         let next = self.anchors.len() as u32;
                         let a = *self.cell_anchor.entry(nb as u32).or_insert(next);
                         if a == next {
-                            self.anchors.push((grid.cell_center(nb), self.dist[nb]));
+                            self.anchors.push((nc, self.dist[nb]));
                         }
                         best = (direct, a);
                     }
@@ -525,8 +540,12 @@ impl Sweep {
                 }
                 self.dist[c] = best.0;
                 self.anchor[c] = best.1;
-                if self.heap.peek().is_some_and(|top| top.0 < best.0) {
-                    self.heap.push(Item(best.0, c));
+                if self
+                    .heap
+                    .peek()
+                    .is_some_and(|top| top.0.distance() < best.0)
+                {
+                    self.heap.push(Reverse(Item::new(best.0, c)));
                     continue;
                 }
             } else {
@@ -534,7 +553,6 @@ impl Sweep {
             }
             self.closed[c] = true;
             let (a_pos, a_d) = self.anchors[self.anchor[c] as usize];
-            let (cx, cz) = ((c % grid.w) as isize, (c / grid.w) as isize);
             for (dx, dz) in NEIGHBORS8 {
                 let (nx, nz) = (cx + dx, cz + dz);
                 if nx < 0 || nz < 0 || nx >= w || nz >= h {
@@ -552,11 +570,11 @@ impl Sweep {
                         continue;
                     }
                 }
-                let cand = a_d + (grid.cell_center(nb) - a_pos).length();
+                let cand = a_d + (grid.center_at(nx as usize, nz as usize) - a_pos).length();
                 if cand < self.dist[nb] {
                     self.dist[nb] = cand;
                     self.anchor[nb] = self.anchor[c];
-                    self.heap.push(Item(cand, nb));
+                    self.heap.push(Reverse(Item::new(cand, nb)));
                 }
             }
             return true;
@@ -574,8 +592,8 @@ impl Sweep {
     /// The best (distance, anchor) for `p` among the anchors of the settled cells around it
     /// whose own distance is below `below`.
     fn best(&self, grid: &NavGrid, p: Vec2, below: f32) -> Option<(f32, u32)> {
-        let x = ((p.x - grid.origin.x) / NAV_RES).floor() as isize;
-        let z = ((p.y - grid.origin.y) / NAV_RES).floor() as isize;
+        let x = floor_isize((p.x - grid.origin.x) / NAV_RES);
+        let z = floor_isize((p.y - grid.origin.y) / NAV_RES);
         let mut best: Option<(f32, u32)> = None;
         // A body touching an obstacle can stand in a cell whose centre is blocked: then trust the
         // neighbours (and look one ring further) instead of asking them to see the point.

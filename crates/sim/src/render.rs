@@ -109,6 +109,9 @@ pub struct Renderer {
     row_k: Vec<f32>,
     plane_s: Vec<f32>,
     plane_lit: Vec<u32>,
+    /// Per room: floor colour, texture tile and texels per metre (looked up once a frame, not
+    /// once a pixel).
+    floors: Vec<([u8; 3], &'static [u8], f32)>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -207,6 +210,14 @@ impl Renderer {
         let right = Vec2::new(-fwd.y, fwd.x);
         let ceiling_color = [236u8, 234, 228];
         let ceiling_tile = Material::Plain.tile();
+        self.floors.clear();
+        self.floors.extend(geo.scene.rooms.iter().map(|room| {
+            (
+                room.floor_color,
+                room.floor.tile(),
+                room.floor.texels_per_metre(),
+            )
+        }));
 
         for col in 0..w {
             let k = (col as f32 + 0.5 - cx) / f;
@@ -342,11 +353,8 @@ impl Renderer {
                     continue;
                 }
                 let s = self.plane_s[r];
-                let room = if s.is_finite() {
-                    geo.room_at(pos + dir * s)
-                } else {
-                    None
-                };
+                let p = pos + dir * s;
+                let room = if s.is_finite() { geo.room_at(p) } else { None };
                 let Some(ri) = room else {
                     if outputs.depth {
                         cdepth[r * w] = f32::INFINITY;
@@ -368,14 +376,8 @@ impl Renderer {
                     csem[r * w] = if floor { floor_ids.0 } else { floor_ids.1 } + 3 * ri as u16;
                 }
                 if outputs.rgb {
-                    let p = pos + dir * s;
                     let (base, tile, tpm) = if floor {
-                        let room = &geo.scene.rooms[ri];
-                        (
-                            room.floor_color,
-                            room.floor.tile(),
-                            room.floor.texels_per_metre(),
-                        )
+                        self.floors[ri]
                     } else {
                         (ceiling_color, ceiling_tile, 1.0)
                     };
@@ -431,8 +433,17 @@ impl Renderer {
             }
             true
         });
-        // Nearest first: fewer depth-test overwrites.
-        hits.sort_unstable_by(|a, b| a.s_in.total_cmp(&b.s_in));
+        // Nearest first: fewer depth-test overwrites. The walk finds prisms nearly in order and
+        // a column has a few, so an insertion sort beats the library's.
+        for i in 1..hits.len() {
+            let h = hits[i];
+            let mut j = i;
+            while j > 0 && hits[j - 1].s_in.total_cmp(&h.s_in).is_gt() {
+                hits[j] = hits[j - 1];
+                j -= 1;
+            }
+            hits[j] = h;
+        }
         hits.retain(|x| x.s_in <= s_block);
     }
 }
