@@ -1,5 +1,5 @@
-//! Simulator speed: rendering at configurations A and B, stepping without rendering, and building a
-//! house with its navigable area and a distance field. Run with
+//! Simulator speed: rendering at configurations A and B, stepping without rendering, building a
+//! house with its navigable area and a distance field, and drawing its top-down map. Run with
 //! `cargo bench -p zson-sim --profile dev --bench sim` (the README lists the figures).
 
 use std::hint::black_box;
@@ -11,6 +11,7 @@ use zson_sim::config::AgentConfig;
 use zson_sim::episodes::objectnav_episodes;
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geometry::SceneGeometry;
+use zson_sim::map::{MapStyle, TopDownMap};
 use zson_sim::motion::Action;
 use zson_sim::nav::{DistanceField, NavGrid};
 use zson_sim::render::{Frame, Outputs, Renderer};
@@ -110,6 +111,12 @@ fn build(c: &mut Criterion) {
             field.complete(&nav);
             black_box(field)
         })
+    });
+    // The top-down map every recorded episode carries (zson-eval draws it once per house).
+    let geo = SceneGeometry::new(scene.clone()).expect("house");
+    let nav = NavGrid::new(&geo, 0.18, 0.88);
+    g.bench_function("top_down_map_100m2", |b| {
+        b.iter(|| black_box(TopDownMap::new(&geo, Some(&nav), &MapStyle::default())))
     });
     g.finish();
 }

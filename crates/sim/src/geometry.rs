@@ -348,12 +348,29 @@ impl SceneGeometry {
     /// The room index at a floor point (raster lookup, 5 cm cells).
     #[inline]
     pub fn room_at(&self, p: Vec2) -> Option<usize> {
-        let x = ((p.x - self.bounds.min.x) * (1.0 / ROOM_RASTER)) as isize;
-        let z = ((p.y - self.bounds.min.y) * (1.0 / ROOM_RASTER)) as isize;
-        if x < 0 || z < 0 || x as usize >= self.raster_w || z as usize >= self.raster_h {
-            return None;
-        }
-        let v = self.room_raster[z as usize * self.raster_w + x as usize];
+        self.room_at_cell(self.room_column(p.x)?, self.room_row(p.y)?)
+    }
+
+    /// The room raster's column holding floor coordinate `x` (None outside the raster): with
+    /// [`Self::room_row`] and [`Self::room_at_cell`], [`Self::room_at`] for a whole grid of points
+    /// at the cost of one lookup each.
+    #[inline]
+    pub fn room_column(&self, x: f32) -> Option<usize> {
+        let c = ((x - self.bounds.min.x) * (1.0 / ROOM_RASTER)) as isize;
+        (c >= 0 && (c as usize) < self.raster_w).then_some(c as usize)
+    }
+
+    /// The room raster's row holding floor coordinate `z` (the point's `y`).
+    #[inline]
+    pub fn room_row(&self, z: f32) -> Option<usize> {
+        let r = ((z - self.bounds.min.y) * (1.0 / ROOM_RASTER)) as isize;
+        (r >= 0 && (r as usize) < self.raster_h).then_some(r as usize)
+    }
+
+    /// The room of raster cell (`column`, `row`), both from the functions above.
+    #[inline]
+    pub fn room_at_cell(&self, column: usize, row: usize) -> Option<usize> {
+        let v = self.room_raster[row * self.raster_w + column];
         (v != u8::MAX).then_some(v as usize)
     }
 

@@ -48,18 +48,34 @@ impl TopDownMap {
         // Pixel centres' coordinates, once per column and per row (the same values as per pixel).
         let xs: Vec<f32> = (0..w).map(|px| (px as f32 + 0.5) / ppm).collect();
         let ys: Vec<f32> = (0..h).map(|py| (py as f32 + 0.5) / ppm).collect();
+        // A point's room and nav cell are a column lookup and a row lookup: done once per column
+        // and per row, the same cells `room_at` and `is_navigable` would find pixel by pixel.
+        let room_cols: Vec<Option<usize>> =
+            xs.iter().map(|&x| geo.room_column(origin.x + x)).collect();
+        let nav_cols: Vec<Option<usize>> = xs
+            .iter()
+            .map(|&x| nav.and_then(|n| n.column_of(origin.x + x)))
+            .collect();
         for (py, &y) in (0..h).zip(&ys) {
-            for (px, &x) in (0..w).zip(&xs) {
-                let p = origin + Vec2::new(x, y);
-                if let Some(r) = geo.room_at(p) {
-                    let mut c = geo.room_type(r).map_color();
-                    if let Some(nav) = nav
-                        && !nav.is_navigable(p)
-                    {
+            let Some(room_row) = geo.room_row(origin.y + y) else {
+                continue;
+            };
+            let nav_row = nav.and_then(|n| n.row_of(origin.y + y));
+            for (px, (&room_col, &nav_col)) in (0..w).zip(room_cols.iter().zip(&nav_cols)) {
+                let Some(r) = room_col.and_then(|c| geo.room_at_cell(c, room_row)) else {
+                    continue;
+                };
+                let mut c = geo.room_type(r).map_color();
+                if let Some(nav) = nav {
+                    let free = match (nav_col, nav_row) {
+                        (Some(x), Some(z)) => nav.is_free_cell(z * nav.dims().0 + x),
+                        _ => false,
+                    };
+                    if !free {
                         c = c.map(|v| (u16::from(v) * 3 / 4) as u8);
                     }
-                    image.put_pixel(px, py, Rgb(c));
                 }
+                image.put_pixel(px, py, Rgb(c));
             }
         }
         let mut map = Self { image, origin, ppm };

@@ -149,14 +149,28 @@ impl NavGrid {
     /// The cell containing `p`, if inside the grid.
     #[inline]
     pub fn cell_of(&self, p: Vec2) -> Option<usize> {
+        Some(self.row_of(p.y)? * self.w + self.column_of(p.x)?)
+    }
+
+    /// The grid column holding floor coordinate `x`, if inside the grid (with
+    /// [`Self::row_of`], [`Self::cell_of`] for a whole grid of points at one lookup each).
+    #[inline]
+    pub fn column_of(&self, x: f32) -> Option<usize> {
         // No floor() (a libm call here): for v >= 0 truncation is the floor, and v < 0 exactly
         // when floor(v) < 0; NaN and infinities come out as they did with floor().
-        let x = (p.x - self.origin.x) / NAV_RES;
-        let z = (p.y - self.origin.y) / NAV_RES;
-        if x < 0.0 || z < 0.0 || x as usize >= self.w || z as usize >= self.h {
-            return None;
-        }
-        Some(z as usize * self.w + x as usize)
+        let v = (x - self.origin.x) / NAV_RES;
+        (v >= 0.0 || v.is_nan())
+            .then_some(v as usize)
+            .filter(|&c| c < self.w)
+    }
+
+    /// The grid row holding floor coordinate `z` (a point's `y`), if inside the grid.
+    #[inline]
+    pub fn row_of(&self, z: f32) -> Option<usize> {
+        let v = (z - self.origin.y) / NAV_RES;
+        (v >= 0.0 || v.is_nan())
+            .then_some(v as usize)
+            .filter(|&r| r < self.h)
     }
 
     /// True when cell `i` is navigable.
