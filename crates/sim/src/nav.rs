@@ -156,21 +156,13 @@ impl NavGrid {
     /// [`Self::row_of`], [`Self::cell_of`] for a whole grid of points at one lookup each).
     #[inline]
     pub fn column_of(&self, x: f32) -> Option<usize> {
-        // No floor() (a libm call here): for v >= 0 truncation is the floor, and v < 0 exactly
-        // when floor(v) < 0; NaN and infinities come out as they did with floor().
-        let v = (x - self.origin.x) / NAV_RES;
-        (v >= 0.0 || v.is_nan())
-            .then_some(v as usize)
-            .filter(|&c| c < self.w)
+        axis_cell((x - self.origin.x) / NAV_RES, self.w)
     }
 
     /// The grid row holding floor coordinate `z` (a point's `y`), if inside the grid.
     #[inline]
     pub fn row_of(&self, z: f32) -> Option<usize> {
-        let v = (z - self.origin.y) / NAV_RES;
-        (v >= 0.0 || v.is_nan())
-            .then_some(v as usize)
-            .filter(|&r| r < self.h)
+        axis_cell((z - self.origin.y) / NAV_RES, self.h)
     }
 
     /// True when cell `i` is navigable.
@@ -316,6 +308,16 @@ impl NavGrid {
         }
         true
     }
+}
+
+/// The cell of grid coordinate `v` along an axis of `n` cells, if inside. No floor() (a libm
+/// call here): for v >= 0 truncation is the floor, and v < 0 exactly when floor(v) < 0; NaN and
+/// infinities come out as they did with floor() (NaN as cell 0).
+#[inline]
+fn axis_cell(v: f32, n: usize) -> Option<usize> {
+    (v >= 0.0 || v.is_nan())
+        .then_some(v as usize)
+        .filter(|&c| c < n)
 }
 
 /// Geodesic distances from every navigable cell to the nearest of a set of goal points.
