@@ -307,6 +307,8 @@ pub fn quaternion_heading(q: [f32; 4]) -> f32 {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use std::f32::consts::{FRAC_PI_2, PI};
 
     #[test]
     fn floor_isize_is_floor_as_isize() {
@@ -339,9 +341,6 @@ mod tests {
             assert_eq!(floor_isize(x), x.floor() as isize, "{x}");
         }
     }
-
-    use super::*;
-    use std::f32::consts::{FRAC_PI_2, PI};
 
     fn close(a: f32, b: f32) -> bool {
         (a - b).abs() < 1e-5

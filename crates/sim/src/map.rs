@@ -68,7 +68,7 @@ impl TopDownMap {
                 let mut c = geo.room_type(r).map_color();
                 if let Some(nav) = nav {
                     let free = match (nav_col, nav_row) {
-                        (Some(x), Some(z)) => nav.is_free_cell(z * nav.dims().0 + x),
+                        (Some(x), Some(z)) => nav.is_free_cell(nav.cell_at(x, z)),
                         _ => false,
                     };
                     if !free {

@@ -100,11 +100,7 @@ impl NavGrid {
             stack.push(start);
             while let Some(c) = stack.pop() {
                 size += 1;
-                let mut nbs = [usize::MAX; 4];
-                for (slot, nb) in nbs.iter_mut().zip(self.neighbors4(c)) {
-                    *slot = nb;
-                }
-                for nb in nbs.into_iter().take_while(|&nb| nb != usize::MAX) {
+                for nb in self.neighbors4(c) {
                     if self.free[nb] && self.component[nb] == u32::MAX {
                         self.component[nb] = label;
                         stack.push(nb);
@@ -115,7 +111,9 @@ impl NavGrid {
         }
     }
 
-    fn neighbors4(&self, c: usize) -> impl Iterator<Item = usize> + '_ {
+    /// The 4-neighbours of cell `c` inside the grid; the iterator holds no borrow of the grid,
+    /// so the caller may update it while walking them.
+    fn neighbors4(&self, c: usize) -> impl Iterator<Item = usize> + use<> {
         let (x, z) = (c % self.w, c / self.w);
         let w = self.w;
         [
@@ -149,7 +147,13 @@ impl NavGrid {
     /// The cell containing `p`, if inside the grid.
     #[inline]
     pub fn cell_of(&self, p: Vec2) -> Option<usize> {
-        Some(self.row_of(p.y)? * self.w + self.column_of(p.x)?)
+        Some(self.cell_at(self.column_of(p.x)?, self.row_of(p.y)?))
+    }
+
+    /// The index of the cell in `column`, `row` (both inside the grid).
+    #[inline]
+    pub fn cell_at(&self, column: usize, row: usize) -> usize {
+        row * self.w + column
     }
 
     /// The grid column holding floor coordinate `x`, if inside the grid (with
@@ -249,6 +253,7 @@ impl NavGrid {
         best.map(|(_, i)| i)
     }
 
+    #[inline]
     fn inside(&self, x: isize, z: isize) -> bool {
         x >= 0 && z >= 0 && (x as usize) < self.w && (z as usize) < self.h
     }
@@ -289,10 +294,7 @@ impl NavGrid {
         };
         let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
         for _ in 0..=n {
-            if x < 0 || z < 0 || x as usize >= self.w || z as usize >= self.h {
-                return false;
-            }
-            if !self.free[z as usize * self.w + x as usize] {
+            if !self.inside(x, z) || !self.free[z as usize * self.w + x as usize] {
                 return false;
             }
             if x == xe && z == ze {
@@ -509,7 +511,7 @@ impl Sweep {
         if self.done {
             return false;
         }
-        let (w, h) = (grid.w as isize, grid.h as isize);
+        let w = grid.w as isize;
         loop {
             let Some(Reverse(item)) = self.heap.pop() else {
                 self.finish();
@@ -528,7 +530,7 @@ impl Sweep {
                 let mut best = (f32::INFINITY, u32::MAX);
                 for (dx, dz) in NEIGHBORS8 {
                     let (nx, nz) = (cx + dx, cz + dz);
-                    if nx < 0 || nz < 0 || nx >= w || nz >= h {
+                    if !grid.inside(nx, nz) {
                         continue;
                     }
                     let nb = (nz * w + nx) as usize;
@@ -571,7 +573,7 @@ impl Sweep {
             let (a_pos, a_d) = self.anchors[self.anchor[c] as usize];
             for (dx, dz) in NEIGHBORS8 {
                 let (nx, nz) = (cx + dx, cz + dz);
-                if nx < 0 || nz < 0 || nx >= w || nz >= h {
+                if !grid.inside(nx, nz) {
                     continue;
                 }
                 let nb = (nz * w + nx) as usize;
