@@ -76,6 +76,47 @@ pub struct SemanticInfo {
 
 /// Size of a room-raster cell, metres.
 pub const ROOM_RASTER: f32 = 0.05;
+/// The raster index `v` (in cells) falls in, truncating toward zero, if it lies in `0..len`: so
+/// (−1, 0) is cell 0, and NaN is none. The range is tested on the float, so that the conversion
+/// needs no saturation (the renderer looks a room up for every floor and ceiling pixel).
+#[inline]
+fn raster_index(v: f32, len: f32) -> Option<usize> {
+    (v > -1.0 && v < len).then_some(v as u32 as usize)
+}
+
+/// The core of room `ri` in the raster (`w` cells wide; its rectangle may mark cells `xs` × `zs`):
+/// that range shrunk by a cell on each side (the edge cells are those the room may share with a
+/// neighbour, or whose centres fall outside it), and again while it holds a cell of another room
+/// or none, as raster coordinates `[x0, x1, z0, z1]`. A point whose raster coordinates (u, v)
+/// satisfy x0 ≤ u < x1 and z0 ≤ v < z1 lies in a cell of the core, since the raster index is u
+/// and v truncated. Empty (no point inside) when no such rectangle is found.
+fn room_core(
+    raster: &[u8],
+    w: usize,
+    ri: usize,
+    xs: std::ops::Range<usize>,
+    zs: std::ops::Range<usize>,
+) -> [f32; 4] {
+    const EMPTY: [f32; 4] = [0.0, 0.0, 0.0, 0.0];
+    let Ok(id) = u8::try_from(ri) else {
+        return EMPTY;
+    };
+    let (mut x0, mut x1, mut z0, mut z1) = (xs.start, xs.end, zs.start, zs.end);
+    // Rooms do not overlap (scene validation refuses that), so one shrink is all it takes; the
+    // later ones are for safety, not speed.
+    for _ in 0..3 {
+        (x0, x1, z0, z1) = (x0 + 1, x1.saturating_sub(1), z0 + 1, z1.saturating_sub(1));
+        if x0 >= x1 || z0 >= z1 {
+            return EMPTY;
+        }
+        let all_room = (z0..z1).all(|z| raster[z * w + x0..z * w + x1].iter().all(|&c| c == id));
+        if all_room {
+            return [x0 as f32, x1 as f32, z0 as f32, z1 as f32];
+        }
+    }
+    EMPTY
+}
+
 /// Size of a ray-grid cell, metres.
 pub const RAY_GRID: f32 = 0.5;
 
@@ -92,7 +133,11 @@ pub struct SceneGeometry {
     pub bounds: Rect,
     room_raster: Vec<u8>,
     raster_w: usize,
-    raster_h: usize,
+    /// The raster's size as f32, for the lookups' range tests.
+    raster_size: (f32, f32),
+    /// Per room: a rectangle of raster cells that all hold it, as raster coordinates
+    /// `[x0, x1) × [z0, z1)` (see [`SceneGeometry::room_at_hinted`]).
+    room_cores: Vec<[f32; 4]>,
     grid_w: usize,
     grid_h: usize,
     grid_start: Vec<u32>,
@@ -255,12 +300,15 @@ impl SceneGeometry {
         let raster_w = (bounds.width() / ROOM_RASTER).ceil() as usize + 1;
         let raster_h = (bounds.depth() / ROOM_RASTER).ceil() as usize + 1;
         let mut room_raster = vec![u8::MAX; raster_w * raster_h];
+        // Per room, the raster cells its rectangle may mark.
+        let mut room_spans = Vec::with_capacity(scene.rooms.len());
         for (ri, room) in scene.rooms.iter().enumerate() {
             let r = room.rect();
             let x0 = ((r.min.x - bounds.min.x) / ROOM_RASTER).floor().max(0.0) as usize;
             let x1 = (((r.max.x - bounds.min.x) / ROOM_RASTER).ceil() as usize).min(raster_w);
             let z0 = ((r.min.y - bounds.min.y) / ROOM_RASTER).floor().max(0.0) as usize;
             let z1 = (((r.max.y - bounds.min.y) / ROOM_RASTER).ceil() as usize).min(raster_h);
+            room_spans.push((x0..x1, z0..z1));
             for z in z0..z1 {
                 for x in x0..x1 {
                     let p = Vec2::new(
@@ -273,6 +321,12 @@ impl SceneGeometry {
                 }
             }
         }
+
+        let room_cores = room_spans
+            .into_iter()
+            .enumerate()
+            .map(|(ri, (xs, zs))| room_core(&room_raster, raster_w, ri, xs, zs))
+            .collect();
 
         // Ray grid: cell -> prisms whose bounding box touches it (CSR layout).
         let grid_w = (bounds.width() / RAY_GRID).ceil() as usize + 1;
@@ -335,7 +389,8 @@ impl SceneGeometry {
             bounds,
             room_raster,
             raster_w,
-            raster_h,
+            raster_size: (raster_w as f32, raster_h as f32),
+            room_cores,
             grid_w,
             grid_h,
             grid_start,
@@ -351,20 +406,50 @@ impl SceneGeometry {
         self.room_at_cell(self.room_column(p.x)?, self.room_row(p.y)?)
     }
 
+    /// [`Self::room_at`], quicker when `p` is likely in room `hint` (the room of a nearby point):
+    /// a point inside the hint's core, a rectangle of raster cells that all hold it, is in it
+    /// without a raster lookup. The renderer looks up every floor and ceiling pixel this way.
+    #[inline]
+    pub fn room_at_hinted(&self, p: Vec2, hint: usize) -> Option<usize> {
+        let (u, v) = (self.raster_x(p.x), self.raster_z(p.y));
+        if let Some(&[x0, x1, z0, z1]) = self.room_cores.get(hint)
+            && u >= x0
+            && u < x1
+            && v >= z0
+            && v < z1
+        {
+            return Some(hint);
+        }
+        self.room_at_cell(
+            raster_index(u, self.raster_size.0)?,
+            raster_index(v, self.raster_size.1)?,
+        )
+    }
+
+    /// Floor coordinate `x` in raster cells from the raster's edge.
+    #[inline]
+    fn raster_x(&self, x: f32) -> f32 {
+        (x - self.bounds.min.x) * (1.0 / ROOM_RASTER)
+    }
+
+    /// Floor coordinate `z` in raster cells from the raster's edge.
+    #[inline]
+    fn raster_z(&self, z: f32) -> f32 {
+        (z - self.bounds.min.y) * (1.0 / ROOM_RASTER)
+    }
+
     /// The room raster's column holding floor coordinate `x` (None outside the raster): with
     /// [`Self::room_row`] and [`Self::room_at_cell`], [`Self::room_at`] for a whole grid of points
     /// at the cost of one lookup each.
     #[inline]
     pub fn room_column(&self, x: f32) -> Option<usize> {
-        let c = ((x - self.bounds.min.x) * (1.0 / ROOM_RASTER)) as isize;
-        (c >= 0 && (c as usize) < self.raster_w).then_some(c as usize)
+        raster_index(self.raster_x(x), self.raster_size.0)
     }
 
     /// The room raster's row holding floor coordinate `z` (the point's `y`).
     #[inline]
     pub fn room_row(&self, z: f32) -> Option<usize> {
-        let r = ((z - self.bounds.min.y) * (1.0 / ROOM_RASTER)) as isize;
-        (r >= 0 && (r as usize) < self.raster_h).then_some(r as usize)
+        raster_index(self.raster_z(z), self.raster_size.1)
     }
 
     /// The room of raster cell (`column`, `row`), both from the functions above.
@@ -476,6 +561,44 @@ impl SceneGeometry {
 mod tests {
     use super::*;
     use crate::scene::tests::two_rooms;
+
+    #[test]
+    fn hinted_room_lookup_is_the_raster_lookup() {
+        use crate::generator::{SceneGenerator, Split};
+        let g = SceneGenerator::new();
+        let mut rng = crate::rng::Rng::new(9);
+        for i in 0..6 {
+            let geo = SceneGeometry::new(g.split_scene(Split::Val, i).unwrap()).unwrap();
+            let rooms = geo.scene.rooms.len();
+            // Every generated room has a core, so the renderer's shortcut is taken.
+            for (ri, core) in geo.room_cores.iter().enumerate() {
+                assert!(
+                    core[0] < core[1] && core[2] < core[3],
+                    "house {i} room {ri}"
+                );
+            }
+            let b = geo.bounds.inflate(0.3);
+            for _ in 0..20_000 {
+                let p = Vec2::new(rng.range(b.min.x, b.max.x), rng.range(b.min.y, b.max.y));
+                let hint = rng.below(rooms + 1);
+                assert_eq!(
+                    geo.room_at_hinted(p, hint),
+                    geo.room_at(p),
+                    "{p:?} hint {hint}"
+                );
+            }
+            // Points on raster cell edges, where truncation decides.
+            for x in (0..geo.raster_w).step_by(7) {
+                let p = Vec2::new(
+                    geo.bounds.min.x + x as f32 * ROOM_RASTER,
+                    geo.bounds.center().y,
+                );
+                for hint in 0..rooms {
+                    assert_eq!(geo.room_at_hinted(p, hint), geo.room_at(p), "{p:?}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn walls_of_two_rooms_leave_a_door_gap_with_a_lintel() {

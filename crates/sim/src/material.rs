@@ -70,13 +70,21 @@ impl Material {
     }
 
     /// The texture tile: `TILE * TILE` luminance values, 255 = the base colour.
-    pub fn tile(self) -> &'static [u8] {
-        &tiles()[self.index()]
+    pub fn tile(self) -> &'static [u8; TILE * TILE] {
+        &tiles()[self.index()].0
+    }
+
+    /// The tile and [`Self::texels_per_metre`] together, from one table lookup (the renderer
+    /// wants both for every surface it draws).
+    #[inline]
+    pub fn texture(self) -> (&'static [u8; TILE * TILE], f32) {
+        let (tile, tpm) = &tiles()[self.index()];
+        (tile, *tpm)
     }
 
     /// Samples the tile at surface coordinates (metres).
     #[inline]
-    pub fn sample(tile: &[u8], inv_scale: f32, u: f32, v: f32) -> u8 {
+    pub fn sample(tile: &[u8; TILE * TILE], inv_scale: f32, u: f32, v: f32) -> u8 {
         let k = inv_scale * TILE as f32;
         Self::sample_texels(tile, u * k, v * k)
     }
@@ -87,12 +95,17 @@ impl Material {
     /// texel index is two instructions with no float-to-int conversion; any input, even NaN,
     /// gives an index inside the tile.
     #[inline]
-    pub fn sample_texels(tile: &[u8], tu: f32, tv: f32) -> u8 {
+    pub fn sample_texels(tile: &[u8; TILE * TILE], tu: f32, tv: f32) -> u8 {
+        tile[Self::texel(tv) * TILE + Self::texel(tu)]
+    }
+
+    /// The wrapped index, `0..TILE`, of the texel nearest texel coordinate `t` on one axis (see
+    /// [`Self::sample_texels`]); the renderer hoists a span's constant axis with it.
+    #[inline]
+    pub fn texel(t: f32) -> usize {
         const MAGIC: f32 = 12_582_912.0;
         const MASK: u32 = TILE as u32 - 1;
-        let iu = ((tu + MAGIC).to_bits() & MASK) as usize;
-        let iv = ((tv + MAGIC).to_bits() & MASK) as usize;
-        tile[iv * TILE + iu]
+        ((t + MAGIC).to_bits() & MASK) as usize
     }
 
     /// Texels per metre.
@@ -101,8 +114,9 @@ impl Material {
     }
 }
 
-fn tiles() -> &'static Vec<Vec<u8>> {
-    static TILES: OnceLock<Vec<Vec<u8>>> = OnceLock::new();
+/// Each material's tile and texels per metre.
+fn tiles() -> &'static [([u8; TILE * TILE], f32)] {
+    static TILES: OnceLock<Vec<([u8; TILE * TILE], f32)>> = OnceLock::new();
     TILES.get_or_init(|| {
         let all = [
             Material::Paint,
@@ -122,15 +136,17 @@ fn tiles() -> &'static Vec<Vec<u8>> {
             Material::Plain,
         ];
         debug_assert_eq!(all.len(), Material::COUNT);
-        all.iter().map(|&m| make_tile(m)).collect()
+        all.iter()
+            .map(|&m| (make_tile(m), m.texels_per_metre()))
+            .collect()
     })
 }
 
-fn make_tile(m: Material) -> Vec<u8> {
+fn make_tile(m: Material) -> [u8; TILE * TILE] {
     let mut rng = Rng::new(0x7E57_0000 + m as u64);
     let noise: Vec<f32> = (0..TILE * TILE).map(|_| rng.f32()).collect();
     let n = |x: usize, y: usize| noise[(y % TILE) * TILE + (x % TILE)];
-    let mut out = vec![0u8; TILE * TILE];
+    let mut out = [0u8; TILE * TILE];
     for y in 0..TILE {
         for x in 0..TILE {
             let fx = x as f32 / TILE as f32;

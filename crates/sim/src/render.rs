@@ -4,10 +4,12 @@
 //! (front face, then top or bottom face). RGB, depth and semantic ids come from the same hit, so
 //! the three agree pixel for pixel.
 
+use std::marker::PhantomData;
+
 use crate::config::CameraSpec;
 use crate::geom::{Vec2, heading_forward};
 use crate::geometry::{SceneGeometry, Surface};
-use crate::material::Material;
+use crate::material::{Material, TILE};
 
 /// Nearest depth drawn, metres (Habitat's default min_depth is 0).
 pub const NEAR: f32 = 0.01;
@@ -105,13 +107,20 @@ pub struct Renderer {
     seen: Vec<u32>,
     stamp: u32,
     hits: Vec<Hit>,
-    col_depth: Vec<f32>,
+    /// The frame's depth, column-major (column c is `depth[c·h..(c + 1)·h]`).
+    depth: Vec<f32>,
     row_k: Vec<f32>,
     plane_s: Vec<f32>,
     plane_lit: Vec<u32>,
     /// Per room: floor colour, texture tile and texels per metre (looked up once a frame, not
     /// once a pixel).
-    floors: Vec<([u8; 3], &'static [u8], f32)>,
+    floors: Vec<([u8; 3], &'static [u8; TILE * TILE], f32)>,
+    /// Per row: the ceiling's colour.
+    ceiling_rgb: Vec<[u8; 3]>,
+    /// The column's front-face row spans, `[top, bot)`.
+    spans: Vec<(usize, usize)>,
+    /// The column's rows outside every front-face span.
+    gaps: Vec<std::ops::Range<usize>>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -136,14 +145,205 @@ fn fog(s: f32) -> f32 {
     1.0 / (1.0 + 0.035 * s)
 }
 
-/// base × texel × brightness, all integers: (c · t · lit) >> 16.
+/// A colour at a brightness, c · lit per channel (lit capped at 1.0 = 256), ready for
+/// [`shaded`]: a span of one face shades once, not once a pixel.
 #[inline]
-fn put_rgb(px: &mut [u8], base: [u8; 3], t: u8, lit: u32) {
-    // lit <= 256, so 255 · 255 · 256 >> 16 < 256: no clamp needed.
-    let k = u32::from(t) * lit.min(256);
-    px[0] = ((u32::from(base[0]) * k) >> 16) as u8;
-    px[1] = ((u32::from(base[1]) * k) >> 16) as u8;
-    px[2] = ((u32::from(base[2]) * k) >> 16) as u8;
+fn shade(base: [u8; 3], lit: u32) -> [u32; 3] {
+    let lit = lit.min(256);
+    base.map(|c| u32::from(c) * lit)
+}
+
+/// A shaded colour × texel, all integers: (c · lit · t) >> 16.
+#[inline]
+fn shaded(shade: [u32; 3], t: u8) -> [u8; 3] {
+    // lit <= 256, so 255 · 256 · 255 >> 16 < 256: no clamp needed. Each product is under 2²⁴,
+    // so red and green share one 64-bit multiply, 32 bits apart.
+    let t = u64::from(t);
+    let rg = (u64::from(shade[0]) | u64::from(shade[1]) << 32) * t;
+    [
+        (rg >> 16) as u8,
+        (rg >> 48) as u8,
+        ((u64::from(shade[2]) * t) >> 16) as u8,
+    ]
+}
+
+/// The first image row at or after row coordinate `v`: ⌈v⌉, at least 0 (NaN too), and `h`
+/// (no row) for anything past the last. In integers, without libm's `ceilf` or a saturating
+/// float-to-usize conversion, both costly on a baseline x86-64 build.
+#[inline]
+fn first_row(v: f32, h: usize) -> usize {
+    if v >= h as f32 {
+        h
+    } else if v > 0.0 {
+        // 0 < v < h: the conversion truncates, which is ⌊v⌋.
+        let t = v as i32;
+        (if (t as f32) < v { t + 1 } else { t }) as usize
+    } else {
+        0
+    }
+}
+
+/// The last image row at or before row coordinate `v`: ⌊v⌋, at most `h − 1`; none when it is
+/// negative (or `v` is NaN).
+#[inline]
+fn last_row(v: f32, h: usize) -> Option<usize> {
+    if v >= h as f32 {
+        h.checked_sub(1)
+    } else if v >= 0.0 {
+        // 0 ≤ v < h: truncation is the floor.
+        Some(v as i32 as usize)
+    } else {
+        None
+    }
+}
+
+/// Stores a pixel's three bytes one by one (stored as one `[u8; 3]`, they are first packed into a
+/// register, which costs more).
+///
+/// # Safety
+/// `p` points at three writable bytes.
+#[inline(always)]
+unsafe fn put_bytes(p: *mut u8, rgb: [u8; 3]) {
+    // SAFETY: the caller's.
+    unsafe {
+        *p = rgb[0];
+        *p.add(1) = rgb[1];
+        *p.add(2) = rgb[2];
+    }
+}
+
+/// `out[r·w + c] = src[c·h + r]` for an image `w` wide and `h` high stored column-major in `src`,
+/// in 8 × 8 blocks, so that reads and writes both stay within a few cache lines.
+fn transpose(src: &[f32], h: usize, w: usize, out: &mut [f32]) {
+    const B: usize = 8;
+    let mut block = [[0f32; B]; B];
+    for c0 in (0..w).step_by(B) {
+        for r0 in (0..h).step_by(B) {
+            if c0 + B <= w && r0 + B <= h {
+                for (k, column) in block.iter_mut().enumerate() {
+                    column.copy_from_slice(&src[(c0 + k) * h + r0..][..B]);
+                }
+                for j in 0..B {
+                    let row = &mut out[(r0 + j) * w + c0..][..B];
+                    for (o, column) in row.iter_mut().zip(&block) {
+                        *o = column[j];
+                    }
+                }
+            } else {
+                // The edges of an image whose sides are not multiples of 8.
+                for c in c0..(c0 + B).min(w) {
+                    for r in r0..(r0 + B).min(h) {
+                        out[r * w + c] = src[c * h + r];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The camera of one frame, for the column loop.
+#[derive(Debug, Clone, Copy)]
+struct View {
+    pos: Vec2,
+    fwd: Vec2,
+    right: Vec2,
+    f: f32,
+    cx: f32,
+    cy: f32,
+    cam_h: f32,
+}
+
+/// Where one image column's colour and semantic ids go in a frame's row-major images (if asked
+/// for: `RGB`, `SEM`): row r of the column is element `col + r·w`. The bounds are checked once,
+/// when the column is made, so that the per-pixel loops write without a check each (the checks
+/// and their index arithmetic were a sixth of the renderer's instructions). Depth goes through
+/// [`Renderer::depth`] instead.
+struct ColumnOut<'a, const RGB: bool, const SEM: bool> {
+    rgb: *mut u8,
+    sem: *mut u16,
+    w: usize,
+    h: usize,
+    _frame: PhantomData<&'a mut Frame>,
+}
+
+impl<'a, const RGB: bool, const SEM: bool> ColumnOut<'a, RGB, SEM> {
+    /// Column `col` of `frame`, whose buffers hold exactly the outputs asked for.
+    fn new(frame: &'a mut Frame, col: usize) -> Self {
+        let (w, h) = (frame.width, frame.height);
+        let n = w * h;
+        assert!(col < w, "column {col} outside a frame {w} wide");
+        assert_eq!(frame.rgb.len(), if RGB { 3 * n } else { 0 });
+        assert_eq!(frame.semantic.len(), if SEM { n } else { 0 });
+        // `wrapping_add`: the buffers of outputs not asked for are empty and never written.
+        Self {
+            rgb: frame.rgb.as_mut_ptr().wrapping_add(3 * col),
+            sem: frame.semantic.as_mut_ptr().wrapping_add(col),
+            w,
+            h,
+            _frame: PhantomData,
+        }
+    }
+
+    /// Writes row `r`'s colour and semantic id (those asked for).
+    ///
+    /// # Safety
+    /// `r < h`, the frame's height.
+    #[inline(always)]
+    unsafe fn put_surface(&mut self, r: usize, rgb: [u8; 3], sem: u16) {
+        debug_assert!(r < self.h);
+        let i = r * self.w;
+        // SAFETY: `col < w` and `r < h`, so `col + r·w < w·h`, the length of every buffer asked
+        // for (checked in `new`).
+        unsafe {
+            if RGB {
+                put_bytes(self.rgb.add(3 * i), rgb);
+            }
+            if SEM {
+                *self.sem.add(i) = sem;
+            }
+        }
+    }
+
+    /// Draws a front face's rows `top..top + depth.len()` at distance `s`, where it is nearer
+    /// than `depth` (the column's depth so far, which it updates): texel row `a − r·b` of texel
+    /// column `iu` (see [`Material::texel`]), shaded, and semantic id `sem`. Not inlined: on its
+    /// own the loop keeps everything in registers.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn front_span(
+        &mut self,
+        depth: &mut [f32],
+        top: usize,
+        s: f32,
+        (a, b): (f32, f32),
+        tile: &[u8; TILE * TILE],
+        iu: usize,
+        shade: [u32; 3],
+        sem: u16,
+    ) {
+        assert!(top + depth.len() <= self.h);
+        let w = self.w;
+        // Pixel index col + r·w, less col (the outputs' pointers start at the column).
+        let mut i = top * w;
+        // Rows as u32: the same f32 as from usize, in one instruction.
+        for (r, d) in (top as u32..).zip(depth) {
+            if s < *d {
+                *d = s;
+                // SAFETY: row r < top + depth.len() <= h, so `i` is pixel col + r·w of every
+                // output asked for (see `put_surface`).
+                unsafe {
+                    if RGB {
+                        let t = tile[Material::texel(a - r as f32 * b) * TILE + iu];
+                        put_bytes(self.rgb.add(3 * i), shaded(shade, t));
+                    }
+                    if SEM {
+                        *self.sem.add(i) = sem;
+                    }
+                }
+            }
+            i += w;
+        }
+    }
 }
 
 impl Renderer {
@@ -166,18 +366,13 @@ impl Renderer {
         frame.width = w;
         frame.height = h;
         let n = w * h;
-        frame.rgb.clear();
-        frame.depth.clear();
-        frame.semantic.clear();
-        if outputs.rgb {
-            frame.rgb.resize(n * 3, 0);
-        }
-        if outputs.depth {
-            frame.depth.resize(n, f32::INFINITY);
-        }
-        if outputs.semantic {
-            frame.semantic.resize(n, 0);
-        }
+        // Every pixel of each output asked for is written below, so a frame of the same size is
+        // not cleared first.
+        frame.rgb.resize(if outputs.rgb { n * 3 } else { 0 }, 0);
+        frame.depth.resize(if outputs.depth { n } else { 0 }, 0.0);
+        frame
+            .semantic
+            .resize(if outputs.semantic { n } else { 0 }, 0);
         if self.seen.len() != geo.prisms.len() {
             self.seen = vec![0; geo.prisms.len()];
             self.stamp = 0;
@@ -203,41 +398,79 @@ impl Renderer {
             self.plane_s.push(s);
             self.plane_lit.push(fixed(lit * fog(s)));
         }
-        self.col_depth.resize(h, f32::INFINITY);
+        self.depth.clear();
+        self.depth.resize(w * h, f32::INFINITY);
 
         let fwd = heading_forward(heading);
         // The camera's +x, (cos θ, −sin θ).
         let right = Vec2::new(-fwd.y, fwd.x);
-        let ceiling_color = [236u8, 234, 228];
-        let ceiling_tile = Material::Plain.tile();
         self.floors.clear();
         self.floors.extend(geo.scene.rooms.iter().map(|room| {
-            (
-                room.floor_color,
-                room.floor.tile(),
-                room.floor.texels_per_metre(),
-            )
+            let (tile, tpm) = room.floor.texture();
+            (room.floor_color, tile, tpm)
         }));
+        let view = View {
+            pos,
+            fwd,
+            right,
+            f,
+            cx,
+            cy,
+            cam_h,
+        };
+        // One copy of the column loop per set of outputs, so that the per-pixel loops carry no
+        // test of what to write.
+        match (outputs.rgb, outputs.depth, outputs.semantic) {
+            (true, true, true) => self.draw::<true, true, true>(geo, &view, frame),
+            (true, false, false) => self.draw::<true, false, false>(geo, &view, frame),
+            (true, true, false) => self.draw::<true, true, false>(geo, &view, frame),
+            (true, false, true) => self.draw::<true, false, true>(geo, &view, frame),
+            (false, true, true) => self.draw::<false, true, true>(geo, &view, frame),
+            (false, true, false) => self.draw::<false, true, false>(geo, &view, frame),
+            (false, false, true) => self.draw::<false, false, true>(geo, &view, frame),
+            (false, false, false) => self.draw::<false, false, false>(geo, &view, frame),
+        }
+    }
 
+    /// The column loop: for each image column, the prisms its ray crosses (nearest first, each a
+    /// front-face span and a top or bottom span), then the floor and ceiling where no prism is.
+    fn draw<const RGB: bool, const DEPTH: bool, const SEM: bool>(
+        &mut self,
+        geo: &SceneGeometry,
+        view: &View,
+        frame: &mut Frame,
+    ) {
+        let (w, h) = (frame.width, frame.height);
+        let View {
+            pos,
+            fwd,
+            right,
+            f,
+            cx,
+            cy,
+            cam_h,
+        } = *view;
+        // The ceiling is plain (a uniform tile), so its colour depends on the row alone.
+        let ceiling_color = [236u8, 234, 228];
+        let ceiling_texel = Material::Plain.tile()[0];
+        self.ceiling_rgb.clear();
+        self.ceiling_rgb.extend(
+            self.plane_lit
+                .iter()
+                .map(|&lit| shaded(shade(ceiling_color, lit), ceiling_texel)),
+        );
+        let floor_ids = (geo.room_semantic_id(0, 0), geo.room_semantic_id(0, 2));
+        // Row 0's vertical slope, as the texel rows of front faces use it.
+        let row0_k = (0.5 - cy) / f;
         for col in 0..w {
             let k = (col as f32 + 0.5 - cx) / f;
             let dir = fwd + right * k;
             self.trace_column(geo, pos, dir);
-            self.col_depth.fill(f32::INFINITY);
-            let col_depth = &mut self.col_depth;
-            let row_k = &self.row_k;
-            // Row-major output, written down the column: pixel r of this column is at r·w + col.
-            let crgb: &mut [u8] = if outputs.rgb {
-                &mut frame.rgb[col * 3..]
-            } else {
-                &mut []
-            };
-            let rgb_at = |r: usize| r * w * 3;
-            let csem: &mut [u16] = if outputs.semantic {
-                &mut frame.semantic[col..]
-            } else {
-                &mut []
-            };
+            // The depth goes to a column-major image, turned row-major at the end: written
+            // down a row-major column, its rows (a multiple of 4 KiB apart every 8 rows at 128
+            // wide) fall into a few cache sets and evict each other.
+            let col_depth = &mut self.depth[col * h..(col + 1) * h];
+            let mut out = ColumnOut::<RGB, SEM>::new(frame, col);
 
             // Prisms.
             for hit in &self.hits {
@@ -261,33 +494,33 @@ impl Renderer {
                         }
                     }
                 };
-                let tile = mat.tile();
-                let tpm = mat.texels_per_metre();
+                let (tile, tpm) = mat.texture();
                 // Front face: rows whose ray meets the face between y0 and y1.
                 if hit.s_in >= NEAR {
                     let s = hit.s_in;
-                    let top = (cy - f * (part.y1 - cam_h) / s - 0.5).ceil().max(0.0) as usize;
-                    let bot = (cy - f * (part.y0 - cam_h) / s - 0.5).floor();
-                    if bot >= 0.0 && (bot as usize).min(h - 1) >= top {
-                        let bot = (bot as usize).min(h - 1);
-                        let lit = fixed((0.72 + 0.28 * hit.normal.dot(LIGHT)) * fog(s));
-                        // Texel row is linear in the image row: tv(r) = a − r·b.
-                        let tu = hit.u * tpm;
-                        let a = (cam_h - (0.5 - cy) / f * s) * tpm;
+                    let top = first_row(cy - f * (part.y1 - cam_h) / s - 0.5, h);
+                    let bot = last_row(cy - f * (part.y0 - cam_h) / s - 0.5, h);
+                    if let Some(bot) = bot
+                        && bot >= top
+                    {
+                        let shade =
+                            shade(base, fixed((0.72 + 0.28 * hit.normal.dot(LIGHT)) * fog(s)));
+                        // The face's texel column is fixed; its texel row is linear in the image
+                        // row: tv(r) = a − r·b.
+                        let iu = Material::texel(hit.u * tpm);
+                        let a = (cam_h - row0_k * s) * tpm;
                         let b = s / f * tpm;
-                        for r in top..=bot {
-                            if s >= col_depth[r] {
-                                continue;
-                            }
-                            col_depth[r] = s;
-                            if outputs.rgb {
-                                let t = Material::sample_texels(tile, tu, a - r as f32 * b);
-                                put_rgb(&mut crgb[rgb_at(r)..rgb_at(r) + 3], base, t, lit);
-                            }
-                            if outputs.semantic {
-                                csem[r * w] = sem;
-                            }
-                        }
+                        self.spans.push((top, bot + 1));
+                        out.front_span(
+                            &mut col_depth[top..=bot],
+                            top,
+                            s,
+                            (a, b),
+                            tile,
+                            iu,
+                            shade,
+                            sem,
+                        );
                     }
                 }
                 // Top face (seen from above) or bottom face (seen from below).
@@ -302,94 +535,96 @@ impl Renderer {
                 let r_near = cy + f * dh / s_a - 0.5;
                 let r_far = cy + f * dh / hit.s_out - 0.5;
                 let (lo, hi) = if dh > 0.0 {
-                    (r_far.ceil(), r_near.floor())
+                    (first_row(r_far, h), last_row(r_near, h))
                 } else {
-                    (r_near.ceil(), r_far.floor())
+                    (first_row(r_near, h), last_row(r_far, h))
                 };
-                if hi < 0.0 || lo > (h - 1) as f32 {
+                let Some(hi) = hi else {
+                    continue;
+                };
+                if lo > hi {
                     continue;
                 }
-                let (lo, hi) = (lo.max(0.0) as usize, (hi as usize).min(h - 1));
-                for r in lo..=hi {
-                    let kr = row_k[r];
+                let rows = col_depth[lo..=hi].iter_mut().zip(&self.row_k[lo..=hi]);
+                for (r, (d, &kr)) in (lo..).zip(rows) {
                     if kr * dh <= 0.0 {
                         continue;
                     }
                     let s = dh / kr;
-                    if s >= col_depth[r] || s < s_a - 1e-4 || s > hit.s_out + 1e-4 {
+                    if s >= *d || s < s_a - 1e-4 || s > hit.s_out + 1e-4 {
                         continue;
                     }
-                    col_depth[r] = s;
-                    if outputs.rgb {
+                    *d = s;
+                    let rgb = if RGB {
                         let p = pos + dir * s;
                         let t = Material::sample_texels(tile, p.x * tpm, p.y * tpm);
-                        put_rgb(
-                            &mut crgb[rgb_at(r)..rgb_at(r) + 3],
-                            base,
-                            t,
-                            fixed(lit * fog(s)),
-                        );
-                    }
-                    if outputs.semantic {
-                        csem[r * w] = sem;
-                    }
+                        shaded(shade(base, fixed(lit * fog(s))), t)
+                    } else {
+                        [0; 3]
+                    };
+                    // SAFETY: r <= hi < h.
+                    unsafe { out.put_surface(r, rgb, sem) };
                 }
             }
 
             // Floor and ceiling fill what no prism covered; what sees nothing (outside the house)
-            // is black, id 0, infinitely far. One pass writes all three outputs.
-            let floor_ids = (geo.room_semantic_id(0, 0), geo.room_semantic_id(0, 2));
-            let cdepth: &mut [f32] = if outputs.depth {
-                &mut frame.depth[col..]
-            } else {
-                &mut []
-            };
-            for r in 0..h {
+            // is black, id 0, infinitely far.
+            let (row_k, plane_s) = (&self.row_k[..h], &self.plane_s[..h]);
+            let (plane_lit, ceiling_rgb) = (&self.plane_lit[..h], &self.ceiling_rgb[..h]);
+            // Neighbouring pixels are mostly in one room: each lookup starts from the last one's.
+            let mut hint = 0;
+            // Rows of a front face are all drawn (by it or by something nearer), so only the
+            // rows between front faces are visited.
+            self.spans.sort_unstable();
+            self.gaps.clear();
+            let mut next = 0;
+            for &(a, b) in &self.spans {
+                if a > next {
+                    self.gaps.push(next..a);
+                }
+                next = next.max(b);
+            }
+            self.gaps.push(next..h);
+            self.spans.clear();
+            for r in self.gaps.iter().flat_map(Clone::clone) {
                 let d = col_depth[r];
                 if d.is_finite() {
-                    if outputs.depth {
-                        cdepth[r * w] = d;
-                    }
+                    // A top face's pixel, written already.
                     continue;
                 }
-                let s = self.plane_s[r];
+                let s = plane_s[r];
                 let p = pos + dir * s;
-                let room = if s.is_finite() { geo.room_at(p) } else { None };
-                let Some(ri) = room else {
-                    if outputs.depth {
-                        cdepth[r * w] = f32::INFINITY;
-                    }
-                    if outputs.rgb {
-                        crgb[rgb_at(r)..rgb_at(r) + 3].fill(0);
-                    }
-                    if outputs.semantic {
-                        csem[r * w] = 0;
-                    }
-                    continue;
+                let room = if s.is_finite() {
+                    geo.room_at_hinted(p, hint)
+                } else {
+                    None
                 };
-                let floor = row_k[r] > 0.0;
-                if outputs.depth {
-                    cdepth[r * w] = s;
-                }
-                if outputs.semantic {
+                let (rgb, z, id) = match room {
+                    None => ([0; 3], f32::INFINITY, 0),
                     // Room ids run floor, wall, ceiling: 3 a room.
-                    csem[r * w] = if floor { floor_ids.0 } else { floor_ids.1 } + 3 * ri as u16;
-                }
-                if outputs.rgb {
-                    let (base, tile, tpm) = if floor {
-                        self.floors[ri]
-                    } else {
-                        (ceiling_color, ceiling_tile, 1.0)
-                    };
-                    let t = Material::sample_texels(tile, p.x * tpm, p.y * tpm);
-                    put_rgb(
-                        &mut crgb[rgb_at(r)..rgb_at(r) + 3],
-                        base,
-                        t,
-                        self.plane_lit[r],
-                    );
-                }
+                    Some(ri) if row_k[r] > 0.0 => {
+                        hint = ri;
+                        let rgb = if RGB {
+                            let (base, tile, tpm) = self.floors[ri];
+                            let t = Material::sample_texels(tile, p.x * tpm, p.y * tpm);
+                            shaded(shade(base, plane_lit[r]), t)
+                        } else {
+                            [0; 3]
+                        };
+                        (rgb, s, floor_ids.0 + 3 * ri as u16)
+                    }
+                    Some(ri) => {
+                        hint = ri;
+                        (ceiling_rgb[r], s, floor_ids.1 + 3 * ri as u16)
+                    }
+                };
+                col_depth[r] = z;
+                // SAFETY: r < col_depth.len() = h.
+                unsafe { out.put_surface(r, rgb, id) };
             }
+        }
+        if DEPTH {
+            transpose(&self.depth, h, w, &mut frame.depth);
         }
     }
 
@@ -578,6 +813,28 @@ mod tests {
         for h in handles {
             assert_eq!(h.join().unwrap(), here);
         }
+    }
+
+    #[test]
+    fn row_bounds_are_ceil_and_floor_clamped_to_the_image() {
+        let h = 128;
+        let mut rng = crate::rng::Rng::new(3);
+        let mut vs: Vec<f32> = vec![
+            -1e30, -129.0, -1.0, -0.5, -0.0, 0.0, 0.25, 1.0, 126.5, 127.0, 127.5, 128.0, 128.5,
+            1e30,
+        ];
+        vs.extend((0..20_000).map(|_| rng.range(-200.0, 300.0)));
+        for v in vs {
+            // What the spans used before: float ceil and floor, then casts.
+            assert_eq!(first_row(v, h), (v.ceil().max(0.0) as usize).min(h), "{v}");
+            let floor = v.floor();
+            let want = (floor >= 0.0).then(|| (floor as usize).min(h - 1));
+            assert_eq!(last_row(v, h), want, "{v}");
+        }
+        assert_eq!(first_row(f32::NAN, h), 0);
+        assert_eq!(last_row(f32::NAN, h), None);
+        assert_eq!(first_row(f32::INFINITY, h), h);
+        assert_eq!(last_row(f32::INFINITY, h), Some(h - 1));
     }
 
     #[test]
