@@ -253,6 +253,24 @@ struct View {
     cam_h: f32,
 }
 
+impl View {
+    /// Camera `cam` standing at floor point `pos`, looking along `heading`.
+    fn new(cam: &CameraSpec, pos: Vec2, heading: f32) -> Self {
+        let fwd = heading_forward(heading);
+        let (cx, cy) = cam.principal();
+        Self {
+            pos,
+            fwd,
+            // The camera's +x, (cos θ, −sin θ).
+            right: Vec2::new(-fwd.y, fwd.x),
+            f: cam.focal(),
+            cx,
+            cy,
+            cam_h: cam.mount_height,
+        }
+    }
+}
+
 /// Where one image column's colour and semantic ids go in a frame's row-major images (if asked
 /// for: `RGB`, `SEM`): row r of the column is element `col + r·w`. The bounds are checked once,
 /// when the column is made, so that the per-pixel loops write without a check each (the checks
@@ -377,9 +395,8 @@ impl Renderer {
             self.seen = vec![0; geo.prisms.len()];
             self.stamp = 0;
         }
-        let f = cam.focal();
-        let (cx, cy) = cam.principal();
-        let cam_h = cam.mount_height;
+        let view = View::new(cam, pos, heading);
+        let (f, cy, cam_h) = (view.f, view.cy, view.cam_h);
         let ceil_h = geo.scene.wall_height;
         // Per row: the ray's vertical slope (row centre − cy) / f (positive looks down), and where it
         // meets the floor or ceiling with that plane's brightness.
@@ -401,23 +418,11 @@ impl Renderer {
         self.depth.clear();
         self.depth.resize(w * h, f32::INFINITY);
 
-        let fwd = heading_forward(heading);
-        // The camera's +x, (cos θ, −sin θ).
-        let right = Vec2::new(-fwd.y, fwd.x);
         self.floors.clear();
         self.floors.extend(geo.scene.rooms.iter().map(|room| {
             let (tile, tpm) = room.floor.texture();
             (room.floor_color, tile, tpm)
         }));
-        let view = View {
-            pos,
-            fwd,
-            right,
-            f,
-            cx,
-            cy,
-            cam_h,
-        };
         // One copy of the column loop per set of outputs, so that the per-pixel loops carry no
         // test of what to write.
         match (outputs.rgb, outputs.depth, outputs.semantic) {
