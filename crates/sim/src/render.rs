@@ -843,6 +843,75 @@ mod tests {
     }
 
     #[test]
+    fn each_set_of_outputs_draws_the_same_pixels_as_all_three() {
+        // The column loop is compiled once per set of outputs: each copy must agree with the
+        // full one, at a size that is not a multiple of the depth transpose's 8 × 8 blocks too.
+        let s = SceneGenerator::new().split_scene(Split::Val, 2).unwrap();
+        let geo = SceneGeometry::new(s).unwrap();
+        let nav = NavGrid::new(&geo, 0.18, 0.88);
+        let cells: Vec<usize> = nav.cells_in(nav.main_component().unwrap()).collect();
+        let odd = CameraSpec {
+            width: 37,
+            height: 29,
+            ..AgentConfig::A.camera
+        };
+        let mut r = Renderer::new();
+        for cam in [AgentConfig::A.camera, odd] {
+            for (i, &c) in cells.iter().step_by(cells.len() / 5).enumerate() {
+                let (p, heading) = (nav.cell_center(c), i as f32 * 1.3);
+                let mut all = Frame::default();
+                r.render(&geo, &cam, p, heading, Outputs::ALL, &mut all);
+                assert_eq!(all.depth.len(), cam.width * cam.height);
+                for bits in 0..8u8 {
+                    let outputs = Outputs {
+                        rgb: bits & 1 != 0,
+                        depth: bits & 2 != 0,
+                        semantic: bits & 4 != 0,
+                    };
+                    // A frame reused from a bigger render: nothing of it may leak through.
+                    let mut f = all.clone();
+                    f.rgb.fill(7);
+                    f.depth.fill(-1.0);
+                    f.semantic.fill(9_999);
+                    r.render(&geo, &cam, p, heading, outputs, &mut f);
+                    let pick = |on: bool, v: &[u8]| if on { v.to_vec() } else { Vec::new() };
+                    assert_eq!(f.rgb, pick(outputs.rgb, &all.rgb), "{outputs:?}");
+                    assert_eq!(
+                        f.semantic.len(),
+                        if outputs.semantic {
+                            all.semantic.len()
+                        } else {
+                            0
+                        }
+                    );
+                    if outputs.semantic {
+                        assert_eq!(f.semantic, all.semantic, "{outputs:?}");
+                    }
+                    if outputs.depth {
+                        assert_eq!(f.depth, all.depth, "{outputs:?}");
+                    } else {
+                        assert!(f.depth.is_empty());
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_turns_column_major_into_row_major() {
+        for (w, h) in [(8, 8), (16, 24), (13, 10), (1, 9), (9, 1)] {
+            let src: Vec<f32> = (0..w * h).map(|i| i as f32).collect();
+            let mut out = vec![f32::NAN; w * h];
+            transpose(&src, h, w, &mut out);
+            for r in 0..h {
+                for c in 0..w {
+                    assert_eq!(out[r * w + c], src[c * h + r], "{w}×{h} at ({r}, {c})");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn rendering_is_deterministic() {
         let s = SceneGenerator::new().split_scene(Split::Val, 1).unwrap();
         let geo = SceneGeometry::new(s).unwrap();
