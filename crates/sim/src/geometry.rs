@@ -86,8 +86,8 @@ fn raster_index(v: f32, len: f32) -> Option<usize> {
 
 /// The core of room `ri` in the raster (`w` cells wide; its rectangle may mark cells `xs` × `zs`):
 /// that range shrunk by a cell on each side (the edge cells are those the room may share with a
-/// neighbour, or whose centres fall outside it), and again while it holds a cell of another room
-/// or none, as raster coordinates `[x0, x1, z0, z1]`. A point whose raster coordinates (u, v)
+/// neighbour, or whose centres fall outside it), and up to twice more while it holds a cell of
+/// another room or none, as raster coordinates `[x0, x1, z0, z1]`. A point whose raster coordinates (u, v)
 /// satisfy x0 ≤ u < x1 and z0 ≤ v < z1 lies in a cell of the core, since the raster index is u
 /// and v truncated. Empty (no point inside) when no such rectangle is found.
 fn room_core(
@@ -98,12 +98,13 @@ fn room_core(
     zs: std::ops::Range<usize>,
 ) -> [f32; 4] {
     const EMPTY: [f32; 4] = [0.0, 0.0, 0.0, 0.0];
-    let Ok(id) = u8::try_from(ri) else {
+    // The raster marks rooms 254 and up all as 254 (255 is none): those get no core.
+    let Some(id) = u8::try_from(ri).ok().filter(|&id| id < 254) else {
         return EMPTY;
     };
     let (mut x0, mut x1, mut z0, mut z1) = (xs.start, xs.end, zs.start, zs.end);
     // Rooms do not overlap (scene validation refuses that), so one shrink is all it takes; the
-    // later ones are for safety, not speed.
+    // others are a fallback.
     for _ in 0..3 {
         (x0, x1, z0, z1) = (x0 + 1, x1.saturating_sub(1), z0 + 1, z1.saturating_sub(1));
         if x0 >= x1 || z0 >= z1 {
