@@ -87,9 +87,9 @@ fn raster_index(v: f32, len: f32) -> Option<usize> {
 /// The core of room `ri` in the raster (`w` cells wide; its rectangle may mark cells `xs` × `zs`):
 /// that range shrunk by a cell on each side (the edge cells are those the room may share with a
 /// neighbour, or whose centres fall outside it), and up to twice more while it holds a cell of
-/// another room or none, as raster coordinates `[x0, x1, z0, z1]`. A point whose raster coordinates (u, v)
-/// satisfy x0 ≤ u < x1 and z0 ≤ v < z1 lies in a cell of the core, since the raster index is u
-/// and v truncated. Empty (no point inside) when no such rectangle is found.
+/// another room or none, as raster coordinates `[x0, x1, z0, z1]`. A point whose raster
+/// coordinates (u, v) satisfy x0 ≤ u < x1 and z0 ≤ v < z1 lies in a cell of the core, since the
+/// raster index is u and v truncated. Empty (no point inside) when no such rectangle is found.
 fn room_core(
     raster: &[u8],
     w: usize,

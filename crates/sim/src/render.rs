@@ -309,7 +309,17 @@ impl<'a, const RGB: bool, const SEM: bool> ColumnOut<'a, RGB, SEM> {
     #[inline(always)]
     unsafe fn put_surface(&mut self, r: usize, rgb: [u8; 3], sem: u16) {
         debug_assert!(r < self.h);
-        let i = r * self.w;
+        // SAFETY: the caller's r < h.
+        unsafe { self.put_at(r * self.w, rgb, sem) };
+    }
+
+    /// [`Self::put_surface`] for row `i / w`, given `i = r·w` (the span loop steps it).
+    ///
+    /// # Safety
+    /// `i = r·w` for a row `r < h`.
+    #[inline(always)]
+    unsafe fn put_at(&mut self, i: usize, rgb: [u8; 3], sem: u16) {
+        debug_assert!(i.is_multiple_of(self.w) && i / self.w < self.h);
         // SAFETY: `col < w` and `r < h`, so `col + r·w < w·h`, the length of every buffer asked
         // for (checked in `new`).
         unsafe {
@@ -341,23 +351,19 @@ impl<'a, const RGB: bool, const SEM: bool> ColumnOut<'a, RGB, SEM> {
     ) {
         assert!(top + depth.len() <= self.h);
         let w = self.w;
-        // Pixel index col + r·w, less col (the outputs' pointers start at the column).
+        // r·w, stepped rather than multiplied.
         let mut i = top * w;
         // Rows as u32: the same f32 as from usize, in one instruction.
         for (r, d) in (top as u32..).zip(depth) {
             if s < *d {
                 *d = s;
-                // SAFETY: row r < top + depth.len() <= h, so `i` is pixel col + r·w of every
-                // output asked for (see `put_surface`).
-                unsafe {
-                    if RGB {
-                        let t = tile[Material::texel(a - r as f32 * b) * TILE + iu];
-                        put_bytes(self.rgb.add(3 * i), shaded(shade, t));
-                    }
-                    if SEM {
-                        *self.sem.add(i) = sem;
-                    }
-                }
+                let rgb = if RGB {
+                    shaded(shade, tile[Material::texel(a - r as f32 * b) * TILE + iu])
+                } else {
+                    [0; 3]
+                };
+                // SAFETY: i = r·w and r < top + depth.len() <= h.
+                unsafe { self.put_at(i, rgb, sem) };
             }
             i += w;
         }
