@@ -2,7 +2,7 @@
 //! without recording and recording to the `.rrd`, the `.mcap` and the table. Throughput is in
 //! steps (observations recorded); episode setup (house, navigable area, as much of the goal's
 //! distance field as the episode reads) is part of every episode, as in a real run, but building
-//! the episode list is not.
+//! the episode list is not. A second group times whole runs, the episode list included.
 //!
 //! `cargo bench --profile dev --bench eval`
 
@@ -77,6 +77,24 @@ fn bench(c: &mut Criterion) {
             b.iter(|| eval::run_planned(&opts, &plan, |_, _, _| {}).expect("a run"))
         });
     }
+    g.finish();
+
+    // What `zson-eval` does from its start: generating the episode list (on the run's threads)
+    // and running it, 100 episodes (five a house), recording both formats on two threads.
+    let mut g = c.benchmark_group("eval_whole_run_config_a");
+    g.sample_size(10);
+    let mut opts = options(dir.path(), "random", true, 2);
+    opts.episodes = 100;
+    let steps: u64 = eval::run(&opts, |_, _, _| {})
+        .expect("a run")
+        .iter()
+        .map(|r| u64::from(r.outcome.num_steps) + 1)
+        .sum();
+    eprintln!("whole run: 100 episodes, {steps} steps");
+    g.throughput(Throughput::Elements(steps));
+    g.bench_function("random/plan_and_run_rrd_mcap_parquet_2_threads", |b| {
+        b.iter(|| eval::run(&opts, |_, _, _| {}).expect("a run"))
+    });
     g.finish();
 }
 

@@ -161,28 +161,24 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
     } else {
         let houses = opts.split.len();
         let per_house = opts.episodes.div_ceil(houses).max(1);
+        // Houses are independent, so they are generated on the run's threads. Each is asked for
+        // the share it gets when every house before it gives its full share; the loop below
+        // then takes them in order, as one thread would, and regenerates a house whose share
+        // turned out different (only after a house that gave fewer episodes than asked).
+        let wanted = opts.episodes.div_ceil(per_house).min(houses);
+        let shares: Vec<usize> = (0..wanted)
+            .map(|i| per_house.min(opts.episodes - i * per_house))
+            .collect();
+        let mut generated = shares.iter().copied().zip(generate_houses(opts, &shares));
         let mut left = opts.episodes;
         for i in 0..houses {
             if left == 0 {
                 break;
             }
-            let scene = generator
-                .split_scene(opts.split, i)
-                .with_context(|| format!("generating house {i} of {}", opts.split.name()))?;
-            let geo = Arc::new(SceneGeometry::new(scene)?);
-            let nav = NavGrid::new(&geo, opts.config.radius, opts.config.height);
-            let mut eps = match opts.task {
-                TaskKind::ObjectNav => objectnav_episodes(
-                    &geo,
-                    &nav,
-                    &opts.categories,
-                    per_house.min(left),
-                    opts.seed,
-                    1.0,
-                ),
-                TaskKind::ImageNav => {
-                    imagenav_episodes(&geo, &nav, per_house.min(left), opts.seed, 1.5, 10.0)
-                }
+            let share = per_house.min(left);
+            let mut eps = match generated.next() {
+                Some((asked, eps)) if asked == share => eps?,
+                _ => house_episodes(opts, &generator, i, share)?,
             };
             eps.truncate(left);
             left -= eps.len();
@@ -201,6 +197,60 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
         .take(hi - lo)
         .map(|(run_index, episode)| Planned { run_index, episode })
         .collect())
+}
+
+/// The generated episodes of house `i` of the split, `count` of them.
+fn house_episodes(
+    opts: &EvalOptions,
+    generator: &SceneGenerator,
+    i: usize,
+    count: usize,
+) -> Result<Vec<Episode>> {
+    let scene = generator
+        .split_scene(opts.split, i)
+        .with_context(|| format!("generating house {i} of {}", opts.split.name()))?;
+    let geo = Arc::new(SceneGeometry::new(scene)?);
+    let nav = NavGrid::new(&geo, opts.config.radius, opts.config.height);
+    Ok(match opts.task {
+        TaskKind::ObjectNav => {
+            objectnav_episodes(&geo, &nav, &opts.categories, count, opts.seed, 1.0)
+        }
+        TaskKind::ImageNav => imagenav_episodes(&geo, &nav, count, opts.seed, 1.5, 10.0),
+    })
+}
+
+/// The episodes of houses `0..shares.len()`, house `i` asked for `shares[i]`, generated on up to
+/// `opts.threads` threads; in house order.
+fn generate_houses(opts: &EvalOptions, shares: &[usize]) -> Vec<Result<Vec<Episode>>> {
+    let next = Mutex::new(0usize);
+    let done: Mutex<Vec<Option<Result<Vec<Episode>>>>> =
+        Mutex::new((0..shares.len()).map(|_| None).collect());
+    let threads = opts.threads.clamp(1, shares.len().max(1));
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                let generator = SceneGenerator::new();
+                loop {
+                    let i = {
+                        let mut n = next.lock().unwrap_or_else(|e| e.into_inner());
+                        let i = *n;
+                        *n += 1;
+                        i
+                    };
+                    let Some(&count) = shares.get(i) else {
+                        return;
+                    };
+                    let eps = house_episodes(opts, &generator, i, count);
+                    done.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(eps);
+                }
+            });
+        }
+    });
+    done.into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| bail!("a house generator thread stopped")))
+        .collect()
 }
 
 fn scene_boxes(geo: &SceneGeometry) -> Vec<SceneBox> {
@@ -823,6 +873,73 @@ impl Sinks {
                 inner: Sinks::create(opts)?,
                 done: Vec::new(),
             })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn options(task: TaskKind, episodes: usize, threads: usize) -> EvalOptions {
+        EvalOptions {
+            dataset: None,
+            task,
+            split: Split::Val,
+            episodes,
+            agent: "random".into(),
+            config: AgentConfig::A,
+            seed: 3,
+            max_steps: 500,
+            categories: Category::HM3D.to_vec(),
+            threads,
+            shard: None,
+            resume: false,
+            record: None,
+            mcap: None,
+            out: None,
+            jpeg_quality: 85,
+            raw_rgb: false,
+            depth: false,
+            goal_encoder: None,
+            checkpoint: None,
+            argmax: false,
+        }
+    }
+
+    /// The houses' episodes as one thread generates them, house after house.
+    fn serial(opts: &EvalOptions) -> Vec<Episode> {
+        let generator = SceneGenerator::new();
+        let per_house = opts.episodes.div_ceil(opts.split.len()).max(1);
+        let mut left = opts.episodes;
+        let mut all = Vec::new();
+        for i in 0..opts.split.len() {
+            if left == 0 {
+                break;
+            }
+            let mut eps =
+                house_episodes(opts, &generator, i, per_house.min(left)).expect("a house");
+            eps.truncate(left);
+            left -= eps.len();
+            all.extend(eps);
+        }
+        all
+    }
+
+    #[test]
+    fn the_plan_is_the_one_thread_plan_whatever_the_thread_count() {
+        // 45 episodes over 20 houses: three a house, and a last house with a smaller share.
+        for task in [TaskKind::ImageNav, TaskKind::ObjectNav] {
+            let want = serial(&options(task, 45, 1));
+            assert_eq!(want.len(), 45);
+            for threads in [1, 2, 3] {
+                let got: Vec<Episode> = plan(&options(task, 45, threads))
+                    .expect("a plan")
+                    .into_iter()
+                    .map(|p| p.episode)
+                    .collect();
+                assert_eq!(got, want, "{task:?} on {threads} threads");
+            }
         }
     }
 }

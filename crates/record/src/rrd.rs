@@ -24,7 +24,7 @@ use rerun::external::re_sdk_types::blueprint::components as bpc;
 use rerun::log::{Chunk, ChunkId, LogMsg, RowId};
 use rerun::{AsComponents, EntityPath, StoreId, StoreKind, TimePoint, Timeline};
 
-use crate::schema::{EpisodeRecord, ImageData};
+use crate::schema::{EpisodeRecord, EpisodeStart, ImageData};
 
 /// Rows in one chunk at most (images make rows large; the viewer streams chunks).
 pub const ROWS_PER_CHUNK: usize = 64;
@@ -479,6 +479,20 @@ const TRAIL: [u8; 3] = [220, 50, 50];
 const SHORTEST: [u8; 3] = [40, 160, 60];
 
 /// All messages of one episode's recording.
+/// The episode's start as the `episode/info` document shows it: pretty JSON, with the goal
+/// embedding's values left to `episode/goal_embedding` (one line per value would make the
+/// document mostly numbers and its chunk the episode's largest).
+fn info_json(start: &EpisodeStart) -> serde_json::Result<String> {
+    let mut v = serde_json::to_value(start)?;
+    if let (Some(e), Some(obj)) = (&start.goal_embedding, v.as_object_mut()) {
+        obj.insert(
+            "goal_embedding".into(),
+            format!("{} values, logged at episode/goal_embedding", e.len()).into(),
+        );
+    }
+    serde_json::to_string_pretty(&v)
+}
+
 fn episode_messages(
     application_id: &'static str,
     ep: &EpisodeRecord,
@@ -492,7 +506,7 @@ fn episode_messages(
         TimePoint::default(),
         &rerun::RecordingInfo::new().with_name(recording_name(ep)),
     );
-    let info = serde_json::to_string_pretty(start).map_err(|e| e.to_string())?;
+    let info = info_json(start).map_err(|e| e.to_string())?;
     log.row(
         "episode/info",
         None,

@@ -165,28 +165,52 @@ pub fn write_table(path: &Path, rows: &[EpisodeRow]) -> Result<(), TableError> {
         source,
     };
     let mut df = to_frame(rows).map_err(pe)?;
+    // One row group a chunk: the frame's columns must share their chunking.
+    df.rechunk_mut();
     let tmp = path.with_extension("parquet.tmp");
     let io = |source| TableError::Io {
         path: tmp.clone(),
         source,
     };
     let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
-    // Rewritten after every episode: min/max statistics but no distinct counts, no compression
-    // (a row is a few hundred bytes), one thread and buffered writes keep that cheap.
-    ParquetWriter::new(&mut file)
-        .with_compression(ParquetCompression::Uncompressed)
-        .with_statistics(StatisticsOptions {
-            distinct_count: false,
-            ..Default::default()
-        })
-        .set_parallel(false)
-        .finish(&mut df)
-        .map_err(pe)?;
+    plain_parquet(&mut file, &df).map_err(pe)?;
     std::io::Write::flush(&mut file).map_err(io)?;
     std::fs::rename(&tmp, path).map_err(|source| TableError::Io {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// Writes `df` as parquet with plain encodings, min/max statistics and no compression. The table
+/// is rewritten after every episode, and polars' own writer tries a dictionary for every column
+/// first (a cardinality sketch each), which cost more than writing the few hundred bytes a row.
+fn plain_parquet(out: &mut impl std::io::Write, df: &DataFrame) -> PolarsResult<()> {
+    use polars_parquet::write::{
+        CompressionOptions, Encoding, FileWriter, Version, WriteOptions, row_group_iter,
+    };
+    let options = WriteOptions {
+        statistics: StatisticsOptions {
+            distinct_count: false,
+            ..Default::default()
+        },
+        version: Version::V1,
+        compression: CompressionOptions::Uncompressed,
+        data_page_size: None,
+    };
+    let mut writer =
+        FileWriter::try_new(out, df.schema().to_arrow(CompatLevel::newest()), options)?;
+    // One leaf a column: the table has no nested columns.
+    let encodings: Vec<Vec<Encoding>> = (0..df.width()).map(|_| vec![Encoding::Plain]).collect();
+    let fields = writer.parquet_schema().fields().to_vec();
+    for chunk in df.iter_chunks(CompatLevel::newest(), false) {
+        let rows = chunk.len() as u64;
+        writer.write(
+            rows,
+            row_group_iter(chunk, encodings.clone().into(), fields.clone(), options),
+        )?;
+    }
+    writer.end(None)?;
+    Ok(())
 }
 
 /// Reads a table written by [`write_table`].

@@ -1,8 +1,6 @@
 //! Episode generation: view points of object instances, and ObjectNav / ImageNav episodes sampled
 //! on a scene's main navigable area, each random choice seeded by the run seed and episode key.
 
-use std::borrow::Cow;
-
 use crate::category::Category;
 use crate::geom::Vec2;
 use crate::geometry::{SceneGeometry, Surface};
@@ -194,7 +192,10 @@ pub fn episodes_for_goals(
         "objectnav",
         |rng| {
             let k = rng.below(goals.len());
-            (Goal::Object(goals[k].clone()), Cow::Borrowed(&fields[k]))
+            (
+                Goal::Object(goals[k].clone()),
+                GoalField::Shared(&fields[k]),
+            )
         },
         (min_distance, 30.0),
     )
@@ -223,17 +224,44 @@ pub fn imagenav_episodes(
         |rng| {
             let goal = nav.cell_center(cells[rng.below(cells.len())]);
             let heading = rng.range(-std::f32::consts::PI, std::f32::consts::PI);
-            let field = DistanceField::new(nav, &[goal]);
             (
                 Goal::Image {
                     position: [goal.x, goal.y],
                     heading,
                 },
-                Cow::Owned(field),
+                GoalField::Point(goal),
             )
         },
         (min, max),
     )
+}
+
+/// The distance field an attempt measures its start with.
+enum GoalField<'a> {
+    /// A field shared by the attempts with the same goal.
+    Shared(&'a DistanceField),
+    /// One goal point (a free cell's centre) whose field is built only when the start could be
+    /// near enough.
+    Point(Vec2),
+}
+
+/// Slack of the straight-line test (metres): the geodesic distance is a sum of segment lengths,
+/// at least the straight line less f32 rounding (under 1e-5 m across a house).
+const STRAIGHT_LINE_SLACK: f32 = 1e-3;
+
+impl GoalField<'_> {
+    /// The geodesic distance from `start`, or infinity where it certainly exceeds `max`: a start
+    /// farther than `max` in a straight line is rejected without a sweep, which gives the same
+    /// episodes as measuring it (the geodesic is never shorter than the straight line).
+    fn distance(&self, nav: &NavGrid, start: Vec2, max: f32) -> f32 {
+        match self {
+            GoalField::Shared(f) => f.distance(nav, start),
+            GoalField::Point(g) if (start - *g).length() > max + STRAIGHT_LINE_SLACK => {
+                f32::INFINITY
+            }
+            GoalField::Point(g) => DistanceField::new(nav, &[*g]).distance(nav, start),
+        }
+    }
 }
 
 fn sample_starts<'a>(
@@ -242,7 +270,7 @@ fn sample_starts<'a>(
     count: usize,
     seed: u64,
     task: &str,
-    mut pick_goal: impl FnMut(&mut Rng) -> (Goal, Cow<'a, DistanceField>),
+    mut pick_goal: impl FnMut(&mut Rng) -> (Goal, GoalField<'a>),
     (min, max): (f32, f32),
 ) -> Vec<Episode> {
     let Some(main) = nav.main_component() else {
@@ -257,7 +285,7 @@ fn sample_starts<'a>(
         let mut rng = Rng::new(seed_for(seed, &key));
         let (goal, field) = pick_goal(&mut rng);
         let start = nav.cell_center(cells[rng.below(cells.len())]);
-        let d = field.distance(nav, start);
+        let d = field.distance(nav, start, max);
         if d.is_finite() && d >= min && d <= max {
             out.push(Episode {
                 episode_id: out.len().to_string(),
@@ -285,6 +313,35 @@ mod tests {
         Arc::new(
             SceneGeometry::new(SceneGenerator::new().split_scene(Split::Val, i).unwrap()).unwrap(),
         )
+    }
+
+    #[test]
+    fn the_straight_line_test_rejects_only_starts_the_sweep_rejects() {
+        let geo = scene(1);
+        let nav = NavGrid::new(&geo, 0.1, 1.5);
+        let cells: Vec<usize> = nav.cells_in(nav.main_component().unwrap()).collect();
+        let mut rng = Rng::new(11);
+        let (mut skipped, mut kept) = (0, 0);
+        for _ in 0..120 {
+            let goal = nav.cell_center(cells[rng.below(cells.len())]);
+            let start = nav.cell_center(cells[rng.below(cells.len())]);
+            let swept = DistanceField::new(&nav, &[goal]).distance(&nav, start);
+            // Bounds at which this house has starts on both sides of the straight-line test.
+            for max in [3.0, 6.0] {
+                let got = GoalField::Point(goal).distance(&nav, start, max);
+                if got.is_infinite() {
+                    skipped += 1;
+                    assert!(
+                        swept > max,
+                        "{start:?} is {swept} m from {goal:?}, within {max}"
+                    );
+                } else {
+                    kept += 1;
+                    assert_eq!(got.to_bits(), swept.to_bits());
+                }
+            }
+        }
+        assert!(skipped > 20 && kept > 20, "{skipped} skipped, {kept} kept");
     }
 
     #[test]
