@@ -169,7 +169,7 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
         let shares: Vec<usize> = (0..wanted)
             .map(|i| per_house.min(opts.episodes - i * per_house))
             .collect();
-        let mut generated = shares.iter().copied().zip(generate_houses(opts, &shares));
+        let mut generated = shares.iter().copied().zip(generate_houses(opts, &shares)?);
         let mut left = opts.episodes;
         for i in 0..houses {
             if left == 0 {
@@ -219,38 +219,22 @@ fn house_episodes(
     })
 }
 
-/// The episodes of houses `0..shares.len()`, house `i` asked for `shares[i]`, generated on up to
+/// The episodes of houses `0..shares.len()`, house `i` asked for `shares[i]`, generated on
 /// `opts.threads` threads; in house order.
-fn generate_houses(opts: &EvalOptions, shares: &[usize]) -> Vec<Result<Vec<Episode>>> {
-    let next = Mutex::new(0usize);
-    let done: Mutex<Vec<Option<Result<Vec<Episode>>>>> =
-        Mutex::new((0..shares.len()).map(|_| None).collect());
-    let threads = opts.threads.clamp(1, shares.len().max(1));
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                let generator = SceneGenerator::new();
-                loop {
-                    let i = {
-                        let mut n = next.lock().unwrap_or_else(|e| e.into_inner());
-                        let i = *n;
-                        *n += 1;
-                        i
-                    };
-                    let Some(&count) = shares.get(i) else {
-                        return;
-                    };
-                    let eps = house_episodes(opts, &generator, i, count);
-                    done.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(eps);
-                }
-            });
-        }
-    });
-    done.into_inner()
-        .unwrap_or_else(|e| e.into_inner())
-        .into_iter()
-        .map(|r| r.unwrap_or_else(|| bail!("a house generator thread stopped")))
-        .collect()
+fn generate_houses(opts: &EvalOptions, shares: &[usize]) -> Result<Vec<Result<Vec<Episode>>>> {
+    use rayon::prelude::*;
+    let generator = SceneGenerator::new();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.max(1))
+        .build()
+        .context("starting the threads that generate episodes")?;
+    Ok(pool.install(|| {
+        shares
+            .par_iter()
+            .enumerate()
+            .map(|(i, &count)| house_episodes(opts, &generator, i, count))
+            .collect()
+    }))
 }
 
 fn scene_boxes(geo: &SceneGeometry) -> Vec<SceneBox> {

@@ -478,7 +478,6 @@ fn color(rgb: [u8; 3]) -> rerun::Color {
 const TRAIL: [u8; 3] = [220, 50, 50];
 const SHORTEST: [u8; 3] = [40, 160, 60];
 
-/// All messages of one episode's recording.
 /// The episode's start as the `episode/info` document shows it: pretty JSON, with the goal
 /// embedding's values left to `episode/goal_embedding` (one line per value would make the
 /// document mostly numbers and its chunk the episode's largest).
@@ -493,6 +492,7 @@ fn info_json(start: &EpisodeStart) -> serde_json::Result<String> {
     serde_json::to_string_pretty(&v)
 }
 
+/// All messages of one episode's recording.
 fn episode_messages(
     application_id: &'static str,
     ep: &EpisodeRecord,
