@@ -19,7 +19,7 @@ use zson_record::rrd::RrdWriter;
 use zson_record::schema::{
     CameraInfo, EpisodeOutcome, EpisodeRecord, EpisodeStart, ImageData, SceneBox, StepRecord,
 };
-use zson_record::table::{self, EpisodeRow};
+use zson_record::table::{EpisodeRow, TableWriter};
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::{Dataset, TaskKind};
@@ -547,7 +547,7 @@ impl Worker<'_> {
 pub struct Sinks {
     rrd: Option<RrdWriter>,
     mcap: Option<McapWriter>,
-    table: Option<(PathBuf, Vec<EpisodeRow>)>,
+    table: Option<TableWriter>,
 }
 
 fn create_parent(path: &Path, flag: &str) -> Result<()> {
@@ -587,7 +587,7 @@ impl Sinks {
                     Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                     Err(e) => return Err(e).with_context(|| format!("--out: {}", p.display())),
                 }
-                Some((p, Vec::new()))
+                Some(TableWriter::new(&p, Vec::new())?)
             }
             None => None,
         };
@@ -606,9 +606,9 @@ impl Sinks {
 
     /// Sets the table's rows (for resuming) and writes it.
     pub fn set_rows(&mut self, rows: Vec<EpisodeRow>) -> Result<()> {
-        if let Some((p, r)) = &mut self.table {
-            *r = rows;
-            table::write_table(p, r)?;
+        if let Some(w) = &mut self.table {
+            *w = TableWriter::new(w.path(), rows)?;
+            w.write()?;
         }
         Ok(())
     }
@@ -622,9 +622,8 @@ impl Sinks {
         if let Some(w) = &mut self.mcap {
             w.write(ep)?;
         }
-        if let Some((p, rows)) = &mut self.table {
-            rows.push(EpisodeRow::of(ep, run_index as u64));
-            table::write_table(p, rows)?;
+        if let Some(w) = &mut self.table {
+            w.push(EpisodeRow::of(ep, run_index as u64))?;
         }
         Ok(())
     }
@@ -924,6 +923,67 @@ mod tests {
                     .collect();
                 assert_eq!(got, want, "{task:?} on {threads} threads");
             }
+        }
+    }
+
+    #[test]
+    fn a_house_that_gives_fewer_episodes_moves_the_later_shares_as_on_one_thread() {
+        // A category some early houses lack: they give no episodes, so houses past the parallel
+        // pass's are needed, and its last house (asked for a partial share) is asked for more
+        // and generated again, in order.
+        let generator = SceneGenerator::new();
+        let has: Vec<Vec<bool>> = (0..Split::Val.len())
+            .map(|i| {
+                let scene = generator.split_scene(Split::Val, i).expect("a house");
+                Category::ALL
+                    .iter()
+                    .map(|c| scene.objects.iter().any(|o| o.category == *c))
+                    .collect()
+            })
+            .collect();
+        let rare = (0..Category::ALL.len())
+            .find(|&c| {
+                let n = has.iter().filter(|h| h[c]).count();
+                (0..10).any(|i| !has[i][c]) && n >= 17
+            })
+            .map(|c| Category::ALL[c])
+            .expect("a category that some of the first houses lack");
+        // 44 episodes: three a house, the parallel pass's 15th house asked for two.
+        let mut opts = options(TaskKind::ObjectNav, 44, 1);
+        opts.categories = vec![rare];
+        let want = serial(&opts);
+        let asked = 3;
+        let short = (0..14)
+            .filter(|&i| {
+                let got = want
+                    .iter()
+                    .filter(|e| {
+                        e.scene_id == generator.split_scene(Split::Val, i).expect("a house").id
+                    })
+                    .count();
+                got < asked
+            })
+            .count();
+        assert!(
+            short > 0,
+            "{rare:?}: no house gave fewer episodes than asked"
+        );
+        assert_eq!(want.len(), 44, "{rare:?}");
+        for threads in [1, 2, 3] {
+            opts.threads = threads;
+            let got: Vec<Episode> = plan(&opts)
+                .expect("a plan")
+                .into_iter()
+                .map(|p| p.episode)
+                .collect();
+            // Which episodes first (short to print), then all of each.
+            let ids = |eps: &[Episode]| -> Vec<(String, String)> {
+                eps.iter()
+                    .map(|e| (e.scene_id.clone(), e.episode_id.clone()))
+                    .collect()
+            };
+            assert_eq!(ids(&got), ids(&want), "{rare:?} on {threads} threads");
+            assert!(got == want, "{rare:?} on {threads} threads");
         }
     }
 }

@@ -2,12 +2,16 @@
 //! Habitat's names — the hand-off to polars, Python and the notebooks.
 //!
 //! Parquet files cannot be appended to, so the table is rewritten (to a temporary file, then
-//! renamed) after every episode: a killed run leaves the table of every completed episode.
+//! renamed) after every episode: a killed run leaves the table of every completed episode. Rows
+//! go in row groups of [`ROW_GROUP_ROWS`]; a full group is encoded once and its pages kept, so a
+//! rewrite encodes at most one group's rows and copies the rest.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
+
+use polars_parquet::parquet::page::{DataPage, Page};
 
 use crate::schema::{EpisodeOutcome, EpisodeRecord};
 
@@ -158,37 +162,125 @@ pub fn to_frame(rows: &[EpisodeRow]) -> PolarsResult<DataFrame> {
     DataFrame::new_infer_height(cols.to_vec())
 }
 
-/// Writes the table atomically: a temporary file beside `path`, then a rename.
+/// Writes the table of `rows` atomically: a temporary file beside `path`, then a rename.
 pub fn write_table(path: &Path, rows: &[EpisodeRow]) -> Result<(), TableError> {
-    let pe = |source| TableError::Polars {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut df = to_frame(rows).map_err(pe)?;
-    // One row group a chunk: the frame's columns must share their chunking.
-    df.rechunk_mut();
-    let tmp = path.with_extension("parquet.tmp");
-    let io = |source| TableError::Io {
-        path: tmp.clone(),
-        source,
-    };
-    let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
-    plain_parquet(&mut file, &df).map_err(pe)?;
-    std::io::Write::flush(&mut file).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(|source| TableError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    TableWriter::new(path, rows.to_vec())?.write()
 }
 
-/// Writes `df` as parquet with plain encodings, min/max statistics and no compression. The table
-/// is rewritten after every episode, and polars' own writer tries a dictionary for every column
-/// first (a cardinality sketch each), which cost more than writing the few hundred bytes a row.
-fn plain_parquet(out: &mut impl std::io::Write, df: &DataFrame) -> PolarsResult<()> {
-    use polars_parquet::write::{
-        CompressionOptions, Encoding, FileWriter, Version, WriteOptions, row_group_iter,
-    };
-    let options = WriteOptions {
+/// Rows of each row group of the table. Full groups are encoded once and kept, so that a
+/// rewrite after every episode encodes at most this many rows, however long the run.
+pub const ROW_GROUP_ROWS: usize = 1024;
+
+/// The encoded pages of one row group: a list for each column, in the table's column order.
+type GroupPages = Vec<Vec<DataPage>>;
+
+/// The table of a run being written: its rows, and the encoded pages of every full row group.
+///
+/// The file's bytes depend only on the rows (groups of [`ROW_GROUP_ROWS`] and the rest), so a
+/// resumed run, which starts a writer with the rows it found, ends with the same file.
+pub struct TableWriter {
+    path: PathBuf,
+    rows: Vec<EpisodeRow>,
+    /// Rows a row group ([`ROW_GROUP_ROWS`]; fewer in tests).
+    group: usize,
+    sealed: Vec<GroupPages>,
+}
+
+impl TableWriter {
+    /// A writer of the table at `path` that holds `rows` already (nothing is written yet).
+    pub fn new(path: &Path, rows: Vec<EpisodeRow>) -> Result<Self, TableError> {
+        Self::with_group_rows(path, rows, ROW_GROUP_ROWS)
+    }
+
+    /// [`Self::new`] with row groups of `group` rows.
+    fn with_group_rows(
+        path: &Path,
+        rows: Vec<EpisodeRow>,
+        group: usize,
+    ) -> Result<Self, TableError> {
+        let mut w = Self {
+            path: path.to_path_buf(),
+            rows,
+            group: group.max(1),
+            sealed: Vec::new(),
+        };
+        while w.rows.len() >= (w.sealed.len() + 1) * w.group {
+            w.seal()?;
+        }
+        Ok(w)
+    }
+
+    /// The file it writes.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The rows so far.
+    pub fn rows(&self) -> &[EpisodeRow] {
+        &self.rows
+    }
+
+    /// Adds a row and rewrites the file.
+    pub fn push(&mut self, row: EpisodeRow) -> Result<(), TableError> {
+        self.rows.push(row);
+        if self.rows.len() == (self.sealed.len() + 1) * self.group {
+            self.seal()?;
+        }
+        self.write()
+    }
+
+    /// Encodes the next full group of rows.
+    fn seal(&mut self) -> Result<(), TableError> {
+        let start = self.sealed.len() * self.group;
+        let group = encode_group(&self.rows[start..start + self.group]).map_err(|source| {
+            TableError::Polars {
+                path: self.path.clone(),
+                source,
+            }
+        })?;
+        self.sealed.push(group);
+        Ok(())
+    }
+
+    /// Writes the file: a temporary file beside it, then a rename, so that a reader (or a run
+    /// killed while writing) never sees half a table.
+    pub fn write(&self) -> Result<(), TableError> {
+        let path = &self.path;
+        let pe = |source| TableError::Polars {
+            path: path.to_path_buf(),
+            source,
+        };
+        let tmp = path.with_extension("parquet.tmp");
+        let io = |source| TableError::Io {
+            path: tmp.clone(),
+            source,
+        };
+        let open = &self.rows[self.sealed.len() * self.group..];
+        let last = encode_group(open).map_err(pe)?;
+        let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
+        let mut groups: Vec<(usize, &GroupPages)> =
+            self.sealed.iter().map(|g| (self.group, g)).collect();
+        // An empty table has one empty row group, as polars writes it; a table that ends on a
+        // full group has no empty one after it.
+        if !open.is_empty() || self.sealed.is_empty() {
+            groups.push((open.len(), &last));
+        }
+        plain_parquet(&mut file, &groups).map_err(pe)?;
+        std::io::Write::flush(&mut file).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(|source| TableError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+/// The write options of the table: plain encodings, min/max statistics, no compression. The
+/// table is rewritten after every episode, and polars' own writer tries a dictionary for every
+/// column first (a cardinality sketch each), which cost more than writing the few hundred bytes
+/// a row.
+fn write_options() -> polars_parquet::write::WriteOptions {
+    use polars_parquet::write::{CompressionOptions, Version, WriteOptions};
+    WriteOptions {
         statistics: StatisticsOptions {
             distinct_count: false,
             ..Default::default()
@@ -196,18 +288,64 @@ fn plain_parquet(out: &mut impl std::io::Write, df: &DataFrame) -> PolarsResult<
         version: Version::V1,
         compression: CompressionOptions::Uncompressed,
         data_page_size: None,
+    }
+}
+
+/// The table's arrow schema (the same for any rows).
+fn table_schema() -> PolarsResult<ArrowSchema> {
+    Ok(to_frame(&[])?.schema().to_arrow(CompatLevel::newest()))
+}
+
+/// The encoded pages of `rows` as one row group.
+fn encode_group(rows: &[EpisodeRow]) -> PolarsResult<GroupPages> {
+    use polars_parquet::write::{Encoding, array_to_columns, to_parquet_schema};
+    let mut df = to_frame(rows)?;
+    // One record batch: the frame's columns must share their chunking.
+    df.rechunk_mut();
+    let parquet = to_parquet_schema(&table_schema()?)?;
+    let options = write_options();
+    let mut batches = df.iter_chunks(CompatLevel::newest(), false);
+    let Some(batch) = batches.next() else {
+        return Ok(vec![Vec::new(); parquet.fields().len()]);
     };
-    let mut writer =
-        FileWriter::try_new(out, df.schema().to_arrow(CompatLevel::newest()), options)?;
-    // One leaf a column: the table has no nested columns.
-    let encodings: Vec<Vec<Encoding>> = (0..df.width()).map(|_| vec![Encoding::Plain]).collect();
-    let fields = writer.parquet_schema().fields().to_vec();
-    for chunk in df.iter_chunks(CompatLevel::newest(), false) {
-        let rows = chunk.len() as u64;
-        writer.write(
-            rows,
-            row_group_iter(chunk, encodings.clone().into(), fields.clone(), options),
-        )?;
+    let mut group = Vec::with_capacity(batch.arrays().len());
+    for (array, field) in batch.into_arrays().into_iter().zip(parquet.fields()) {
+        // One leaf a column: the table has no nested columns.
+        for leaf in array_to_columns(array, field.clone(), options, &[Encoding::Plain])? {
+            let pages = leaf
+                .map(|page| match page? {
+                    Page::Data(page) => Ok(page),
+                    Page::Dict(_) => Err(
+                        polars_err!(ComputeError: "a dictionary page in a plain-encoded column"),
+                    ),
+                })
+                .collect::<PolarsResult<Vec<DataPage>>>()?;
+            group.push(pages);
+        }
+    }
+    Ok(group)
+}
+
+/// Writes a parquet file of the row groups `groups` (row count, encoded pages).
+fn plain_parquet(
+    out: &mut impl std::io::Write,
+    groups: &[(usize, &GroupPages)],
+) -> PolarsResult<()> {
+    use polars_parquet::write::{
+        CompressionOptions, Compressor, DynIter, DynStreamingIterator, FallibleStreamingIterator,
+        FileWriter,
+    };
+    let mut writer = FileWriter::try_new(out, table_schema()?, write_options())?;
+    for (rows, pages) in groups {
+        // The kept pages are copied: the writer consumes what it writes.
+        let columns = DynIter::new(pages.iter().map(|column| {
+            let pages = DynIter::new(column.iter().map(|page| Ok(Page::Data(page.clone()))));
+            Ok(DynStreamingIterator::new(
+                Compressor::new(pages, CompressionOptions::Uncompressed, Vec::new())
+                    .map_err(PolarsError::from),
+            ))
+        }));
+        writer.write(*rows as u64, columns)?;
     }
     writer.end(None)?;
     Ok(())
@@ -347,5 +485,77 @@ mod tests {
     fn a_missing_table_names_the_file() {
         let e = read_table(Path::new("/nonexistent/episodes.parquet")).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/episodes.parquet"));
+    }
+
+    fn rows(n: usize) -> Vec<EpisodeRow> {
+        (0..n)
+            .map(|i| {
+                let mut ep = fixture::episode(
+                    &format!("synth/val/{}", i % 7),
+                    i as u32,
+                    (1 + i % 5) as u32,
+                );
+                ep.outcome.spl = i as f32 / n as f32;
+                EpisodeRow::of(&ep, i as u64)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_table_written_row_by_row_is_the_table_written_at_once() {
+        let dir = tempfile::tempdir().unwrap();
+        // Small groups, so that a few dozen rows make several.
+        let group = 16;
+        let n = 2 * group + 5;
+        let all = rows(n);
+        let once = dir.path().join("once.parquet");
+        TableWriter::with_group_rows(&once, all.clone(), group)
+            .unwrap()
+            .write()
+            .unwrap();
+        assert_eq!(read_table(&once).unwrap(), all);
+        let once = std::fs::read(&once).unwrap();
+        // Row by row, as a run writes it, and resumed at several points (inside a group, at a
+        // group's end, at the start of the next).
+        for resume_at in [0, 7, group, group + 1, 2 * group, n - 1] {
+            let path = dir.path().join(format!("rows_{resume_at}.parquet"));
+            let mut w =
+                TableWriter::with_group_rows(&path, all[..resume_at].to_vec(), group).unwrap();
+            w.write().unwrap();
+            assert_eq!(read_table(&path).unwrap(), &all[..resume_at]);
+            for (i, r) in all[resume_at..].iter().enumerate() {
+                w.push(r.clone()).unwrap();
+                let done = resume_at + i + 1;
+                // Every rewrite is a whole table of the rows so far.
+                assert_eq!(
+                    read_table(&path).unwrap(),
+                    &all[..done],
+                    "after {done} rows"
+                );
+            }
+            assert_eq!(w.rows(), &all[..]);
+            assert!(
+                std::fs::read(&path).unwrap() == once,
+                "resumed at {resume_at}: the same bytes as the table written at once"
+            );
+        }
+        // Kept groups make a file of several row groups, which polars reads as one table.
+        let df = ParquetReader::new(File::open(dir.path().join("rows_0.parquet")).unwrap())
+            .finish()
+            .unwrap();
+        assert_eq!(df.height(), n);
+        let meta = ParquetReader::new(File::open(dir.path().join("rows_0.parquet")).unwrap())
+            .get_metadata()
+            .unwrap()
+            .clone();
+        assert_eq!(meta.row_groups.len(), 3);
+    }
+
+    #[test]
+    fn an_empty_table_reads_back_empty() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("episodes.parquet");
+        write_table(&path, &[]).unwrap();
+        assert!(read_table(&path).unwrap().is_empty());
     }
 }

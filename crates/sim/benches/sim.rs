@@ -115,6 +115,14 @@ fn build(c: &mut Criterion) {
     // The top-down map every recorded episode carries (zson-eval draws it once per house).
     let geo = SceneGeometry::new(scene.clone()).expect("house");
     let nav = NavGrid::new(&geo, 0.18, 0.88);
+    // The sweep alone (its line-of-sight walks are most of an evaluation's time).
+    g.bench_function("distance_field_100m2", |b| {
+        b.iter(|| {
+            let field = DistanceField::new(&nav, &[goal]);
+            field.complete(&nav);
+            black_box(field)
+        })
+    });
     g.bench_function("top_down_map_100m2", |b| {
         b.iter(|| black_box(TopDownMap::new(&geo, Some(&nav), &MapStyle::default())))
     });

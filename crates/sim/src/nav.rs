@@ -31,6 +31,9 @@ pub struct NavGrid {
     w: usize,
     h: usize,
     free: Vec<bool>,
+    /// True when no cell on the grid's edge is free: a cell walk from a cell inside then meets a
+    /// blocked cell before it could leave the grid (see [`Self::line_of_sight`]).
+    edge_blocked: bool,
     component: Vec<u32>,
     component_sizes: Vec<u32>,
 }
@@ -71,6 +74,7 @@ impl NavGrid {
                 }
             }
         }
+        let edge_blocked = edge_blocked(&free, w, h);
         let mut grid = Self {
             radius,
             height,
@@ -78,6 +82,7 @@ impl NavGrid {
             w,
             h,
             free,
+            edge_blocked,
             component: Vec::new(),
             component_sizes: Vec::new(),
         };
@@ -293,8 +298,17 @@ impl NavGrid {
             f32::INFINITY
         };
         let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
+        // With a blocked edge only the first cell can be outside: each step moves one cell, and
+        // a walk stops at the first blocked one, before it could step off the grid. (This is
+        // the sweep's inner loop, a third of a recorded run's time.)
+        let check_every_cell = !self.edge_blocked;
+        if !self.inside(x, z) {
+            return false;
+        }
         for _ in 0..=n {
-            if !self.inside(x, z) || !self.free[z as usize * self.w + x as usize] {
+            if (check_every_cell && !self.inside(x, z))
+                || !self.free[z as usize * self.w + x as usize]
+            {
                 return false;
             }
             if x == xe && z == ze {
@@ -310,6 +324,12 @@ impl NavGrid {
         }
         true
     }
+}
+
+/// True when no cell on the edge of the `w`×`h` grid `free` is free.
+fn edge_blocked(free: &[bool], w: usize, h: usize) -> bool {
+    (0..w).all(|x| !free[x] && !free[(h - 1) * w + x])
+        && (0..h).all(|z| !free[z * w] && !free[z * w + w - 1])
 }
 
 /// The cell of grid coordinate `v` along an axis of `n` cells, if inside. No floor() (a libm
@@ -853,6 +873,61 @@ mod tests {
             .map(|_| nav.cell_center(cells[rng.below(cells.len())]) + jitter(&mut rng))
             .collect();
         (nav, points)
+    }
+
+    #[test]
+    fn the_walk_that_trusts_a_blocked_edge_answers_as_the_checked_walk() {
+        let (nav, points) = house();
+        assert!(nav.edge_blocked, "a generated house's grid edge is blocked");
+        let mut checked = nav.clone();
+        checked.edge_blocked = false;
+        let (w, h) = nav.dims();
+        let extent = Vec2::new(w as f32, h as f32) * NAV_RES;
+        let mut rng = crate::rng::Rng::new(11);
+        // Navigable points, any cell centre, points on cell boundaries (as ObjectNav's view
+        // points and the sweep's corner anchors are), and points anywhere, off the grid too.
+        let pick = |rng: &mut crate::rng::Rng| -> Vec2 {
+            match rng.below(4) {
+                0 => points[rng.below(points.len())],
+                1 => nav.cell_center(nav.cell_at(rng.below(w), rng.below(h))),
+                2 => {
+                    let (x, z) = (rng.below(w + 1) as f32, rng.below(h + 1) as f32);
+                    nav.origin + Vec2::new(x, z) * NAV_RES
+                }
+                _ => {
+                    let x = rng.range(-1.0, extent.x + 1.0);
+                    nav.origin + Vec2::new(x, rng.range(-1.0, extent.y + 1.0))
+                }
+            }
+        };
+        let (mut seen, mut hidden) = (0, 0);
+        for _ in 0..20_000 {
+            let a = pick(&mut rng);
+            // Exact diagonals pass through cell corners, where the walk's tie-break decides.
+            let b = if rng.below(3) == 0 {
+                let k = rng.below(60) as f32 * NAV_RES;
+                let (sx, sz) = ([-1.0, 1.0][rng.below(2)], [-1.0, 1.0][rng.below(2)]);
+                a + Vec2::new(sx * k, sz * k)
+            } else {
+                pick(&mut rng)
+            };
+            let want = checked.line_of_sight(a, b);
+            assert_eq!(nav.line_of_sight(a, b), want, "{a:?} to {b:?}");
+            if want {
+                seen += 1;
+            } else {
+                hidden += 1;
+            }
+        }
+        // Both answers occur often enough for the comparison to mean something.
+        assert!(
+            seen > 1_000 && hidden > 1_000,
+            "{seen} seen, {hidden} hidden"
+        );
+        // A free cell on the edge makes every cell of a walk checked.
+        let mut open = nav.clone();
+        open.free[w / 2] = true;
+        assert!(!edge_blocked(&open.free, w, h));
     }
 
     #[test]

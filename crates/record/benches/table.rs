@@ -1,0 +1,46 @@
+//! Rewriting `episodes.parquet`, which a run does after every episode: the rewrite that adds a
+//! row to a table of N rows (kept row groups copied, the open one encoded), against writing the
+//! N rows from scratch (every row encoded, as each rewrite did before row groups were kept).
+//!
+//! `cargo bench -p zson-record --profile dev --bench table`
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use zson_record::fixture;
+use zson_record::table::{EpisodeRow, TableWriter, write_table};
+
+fn rows(n: usize) -> Vec<EpisodeRow> {
+    // One recorded episode's row, varied: the rows are what matters, not the steps.
+    let ep = fixture::episode("synth/val/0", 0, 3);
+    (0..n)
+        .map(|i| {
+            let mut row = EpisodeRow::of(&ep, i as u64);
+            row.scene_id = format!("synth/val/{}", i % 20);
+            row.episode_id = i.to_string();
+            row.outcome.spl = (i % 97) as f32 / 97.0;
+            row
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let path = dir.path().join("episodes.parquet");
+    let mut g = c.benchmark_group("table_rewrite");
+    g.sample_size(20);
+    for n in [1_000usize, 10_000] {
+        let all = rows(n);
+        g.bench_with_input(BenchmarkId::new("add_a_row", n), &all, |b, all| {
+            let mut w = TableWriter::new(&path, all[..n - 1].to_vec()).expect("a table");
+            w.push(all[n - 1].clone()).expect("a rewrite");
+            // The same rewrite again: the writer now holds all n rows.
+            b.iter(|| w.write().expect("a rewrite"))
+        });
+        g.bench_with_input(BenchmarkId::new("every_row_encoded", n), &all, |b, all| {
+            b.iter(|| write_table(&path, all).expect("a table"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
