@@ -3,15 +3,18 @@
 //!
 //! Parquet files cannot be appended to, so the table is rewritten (to a temporary file, then
 //! renamed) after every episode: a killed run leaves the table of every completed episode. Rows
-//! go in row groups of [`ROW_GROUP_ROWS`]; a full group is encoded once and its pages kept, so a
-//! rewrite encodes at most one group's rows and copies the rest.
+//! go in row groups of [`ROW_GROUP_ROWS`]; a full group is encoded and LZ4-compressed once and its
+//! pages kept, so a rewrite encodes at most one group's rows and writes the kept groups' few
+//! compressed bytes again.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
 
-use polars_parquet::parquet::page::{DataPage, Page};
+use polars_parquet::parquet::CowBuffer;
+use polars_parquet::parquet::page::{CompressedDataPage, CompressedPage, DataPage, Page};
+use polars_parquet::write::CompressionOptions;
 
 use crate::schema::{EpisodeOutcome, EpisodeRecord};
 
@@ -174,6 +177,46 @@ pub const ROW_GROUP_ROWS: usize = 1024;
 /// The encoded pages of one row group: a list for each column, in the table's column order.
 type GroupPages = Vec<Vec<DataPage>>;
 
+/// The codec of kept row groups. Every rewrite writes them again, and their repetitive
+/// plain-encoded columns shrink about four times: compressing a group once costs less than
+/// writing its plain bytes on every rewrite (and freeing them with the previous file).
+const KEPT_CODEC: CompressionOptions = CompressionOptions::Lz4Raw;
+
+/// A kept row group's page, compressed once; its bytes are shared, not copied, by every rewrite.
+#[derive(Clone)]
+struct KeptPage {
+    header: polars_parquet::parquet::page::DataPageHeader,
+    bytes: polars_buffer::Buffer<u8>,
+    uncompressed: usize,
+    descriptor: polars_parquet::parquet::metadata::Descriptor,
+    rows: usize,
+}
+
+impl KeptPage {
+    fn compress(page: &DataPage) -> PolarsResult<Self> {
+        let mut bytes = Vec::new();
+        polars_parquet::parquet::compression::compress(KEPT_CODEC, page.buffer(), &mut bytes)?;
+        Ok(Self {
+            header: page.header().clone(),
+            bytes: bytes.into(),
+            uncompressed: page.buffer().len(),
+            descriptor: page.descriptor.clone(),
+            rows: page.num_rows().unwrap_or(0),
+        })
+    }
+
+    fn page(&self) -> CompressedPage {
+        CompressedPage::Data(CompressedDataPage::new(
+            self.header.clone(),
+            CowBuffer::Borrowed(self.bytes.clone()),
+            KEPT_CODEC.into(),
+            self.uncompressed,
+            self.descriptor.clone(),
+            self.rows,
+        ))
+    }
+}
+
 /// The table of a run being written: its rows, and the encoded pages of every full row group.
 ///
 /// The file's bytes depend only on the rows (groups of [`ROW_GROUP_ROWS`] and the rest), so a
@@ -183,7 +226,7 @@ pub struct TableWriter {
     rows: Vec<EpisodeRow>,
     /// Rows a row group ([`ROW_GROUP_ROWS`]; fewer in tests).
     group: usize,
-    sealed: Vec<GroupPages>,
+    sealed: Vec<Vec<Vec<KeptPage>>>,
 }
 
 impl TableWriter {
@@ -238,7 +281,15 @@ impl TableWriter {
                 source,
             }
         })?;
-        self.sealed.push(group);
+        let kept = group
+            .iter()
+            .map(|column| column.iter().map(KeptPage::compress).collect())
+            .collect::<PolarsResult<Vec<Vec<KeptPage>>>>()
+            .map_err(|source| TableError::Polars {
+                path: self.path.clone(),
+                source,
+            })?;
+        self.sealed.push(kept);
         Ok(())
     }
 
@@ -258,14 +309,10 @@ impl TableWriter {
         let open = &self.rows[self.sealed.len() * self.group..];
         let last = encode_group(open).map_err(pe)?;
         let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
-        let mut groups: Vec<(usize, &GroupPages)> =
-            self.sealed.iter().map(|g| (self.group, g)).collect();
         // An empty table has one empty row group, as polars writes it; a table that ends on a
         // full group has no empty one after it.
-        if !open.is_empty() || self.sealed.is_empty() {
-            groups.push((open.len(), &last));
-        }
-        plain_parquet(&mut file, &groups).map_err(pe)?;
+        let last = (!open.is_empty() || self.sealed.is_empty()).then_some((open.len(), &last));
+        plain_parquet(&mut file, self.group, &self.sealed, last).map_err(pe)?;
         std::io::Write::flush(&mut file).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(|source| TableError::Io {
             path: path.to_path_buf(),
@@ -326,18 +373,49 @@ fn encode_group(rows: &[EpisodeRow]) -> PolarsResult<GroupPages> {
     Ok(group)
 }
 
-/// Writes a parquet file of the row groups `groups` (row count, encoded pages).
+/// A kept column chunk's pages, as the writer takes them (one at a time, by reference).
+struct KeptPages<'a> {
+    pages: std::slice::Iter<'a, KeptPage>,
+    current: Option<CompressedPage>,
+}
+
+impl polars_parquet::write::FallibleStreamingIterator for KeptPages<'_> {
+    type Item = CompressedPage;
+    type Error = PolarsError;
+
+    fn advance(&mut self) -> Result<(), PolarsError> {
+        self.current = self.pages.next().map(KeptPage::page);
+        Ok(())
+    }
+
+    fn get(&self) -> Option<&CompressedPage> {
+        self.current.as_ref()
+    }
+}
+
+/// Writes a parquet file of the kept row groups (`group` rows each) and then `last` (row count,
+/// encoded pages), if any.
 fn plain_parquet(
     out: &mut impl std::io::Write,
-    groups: &[(usize, &GroupPages)],
+    group: usize,
+    kept: &[Vec<Vec<KeptPage>>],
+    last: Option<(usize, &GroupPages)>,
 ) -> PolarsResult<()> {
     use polars_parquet::write::{
-        CompressionOptions, Compressor, DynIter, DynStreamingIterator, FallibleStreamingIterator,
-        FileWriter,
+        Compressor, DynIter, DynStreamingIterator, FallibleStreamingIterator, FileWriter,
     };
     let mut writer = FileWriter::try_new(out, table_schema()?, write_options())?;
-    for (rows, pages) in groups {
-        // The kept pages are copied: the writer consumes what it writes.
+    for pages in kept {
+        let columns = DynIter::new(pages.iter().map(|column| {
+            Ok(DynStreamingIterator::new(KeptPages {
+                pages: column.iter(),
+                current: None,
+            }))
+        }));
+        writer.write(group as u64, columns)?;
+    }
+    if let Some((rows, pages)) = last {
+        // The open group's pages are copied: the writer consumes what it writes.
         let columns = DynIter::new(pages.iter().map(|column| {
             let pages = DynIter::new(column.iter().map(|page| Ok(Page::Data(page.clone()))));
             Ok(DynStreamingIterator::new(
@@ -345,7 +423,7 @@ fn plain_parquet(
                     .map_err(PolarsError::from),
             ))
         }));
-        writer.write(*rows as u64, columns)?;
+        writer.write(rows as u64, columns)?;
     }
     writer.end(None)?;
     Ok(())
