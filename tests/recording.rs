@@ -504,3 +504,69 @@ fn raw_rgb_is_recorded_as_raw_images_in_both_formats() {
     assert_eq!(img["format"], "rgb8");
     assert_eq!(img["bytes"], 128 * 128 * 3);
 }
+
+/// A table long enough to have kept row groups (LZ4-compressed, all but the last) reads back in
+/// Python's polars and pyarrow, which researchers read it with, as the rows written.
+#[test]
+fn a_table_of_several_row_groups_reads_back_in_python() {
+    use zson_record::fixture;
+    use zson_record::table::{EpisodeRow, ROW_GROUP_ROWS, write_table};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("episodes.parquet");
+    let ep = fixture::episode("synth/val/0", 0, 3);
+    let n = 2 * ROW_GROUP_ROWS + 52;
+    let rows: Vec<EpisodeRow> = (0..n)
+        .map(|i| {
+            let mut r = EpisodeRow::of(&ep, i as u64);
+            r.scene_id = format!("synth/val/{}", i % 20);
+            r.episode_id = i.to_string();
+            r.outcome.scene_id = r.scene_id.clone();
+            r.outcome.episode_id = r.episode_id.clone();
+            r.outcome.spl = (i % 97) as f32 / 97.0;
+            r
+        })
+        .collect();
+    write_table(&path, &rows).unwrap();
+    assert!(
+        read_table(&path).unwrap() == rows,
+        "the Rust reader gives the rows back"
+    );
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().expect("the project's Python");
+    cmd.arg("-c")
+        .arg(concat!(
+            "import json, sys, polars as pl, pyarrow.parquet as pq\n",
+            "p = sys.argv[1]\n",
+            "f = pq.ParquetFile(p)\n",
+            "t = pq.read_table(p)\n",
+            "d = pl.read_parquet(p)\n",
+            "print(json.dumps({'groups': f.metadata.num_row_groups,\n",
+            "  'codecs': [f.metadata.row_group(i).column(0).compression for i in range(f.metadata.num_row_groups)],\n",
+            "  'arrow_rows': t.num_rows, 'polars_rows': d.height,\n",
+            "  'episode_ids': d['episode_id'].to_list(), 'arrow_scenes': t.column('scene_id').to_pylist(),\n",
+            "  'spl_sum': float(d['spl'].sum()), 'arrow_spl_sum': float(sum(t.column('spl').to_pylist()))}))\n",
+        ))
+        .arg(&path);
+    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+    assert!(ok, "python could not read the table:\n{err}");
+    let py: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
+    assert_eq!(py["groups"], 3);
+    assert_eq!(
+        py["codecs"],
+        serde_json::json!(["LZ4", "LZ4", "UNCOMPRESSED"])
+    );
+    assert_eq!(py["arrow_rows"], n);
+    assert_eq!(py["polars_rows"], n);
+    let ids: Vec<String> = rows.iter().map(|r| r.episode_id.clone()).collect();
+    assert_eq!(py["episode_ids"], serde_json::json!(ids));
+    let scenes: Vec<String> = rows.iter().map(|r| r.scene_id.clone()).collect();
+    assert_eq!(py["arrow_scenes"], serde_json::json!(scenes));
+    let spl: f64 = rows.iter().map(|r| f64::from(r.outcome.spl)).sum();
+    for key in ["spl_sum", "arrow_spl_sum"] {
+        assert!(
+            close(py[key].as_f64().unwrap(), spl),
+            "{key} {} vs {spl}",
+            py[key]
+        );
+    }
+}
