@@ -932,15 +932,17 @@ mod tests {
         // pass's are needed, and its last house (asked for a partial share) is asked for more
         // and generated again, in order.
         let generator = SceneGenerator::new();
-        let has: Vec<Vec<bool>> = (0..Split::Val.len())
+        // Each house's scene id, and which categories it has.
+        let (ids, has): (Vec<String>, Vec<Vec<bool>>) = (0..Split::Val.len())
             .map(|i| {
                 let scene = generator.split_scene(Split::Val, i).expect("a house");
-                Category::ALL
+                let has = Category::ALL
                     .iter()
                     .map(|c| scene.objects.iter().any(|o| o.category == *c))
-                    .collect()
+                    .collect();
+                (scene.id, has)
             })
-            .collect();
+            .unzip();
         let rare = (0..Category::ALL.len())
             .find(|&c| {
                 let n = has.iter().filter(|h| h[c]).count();
@@ -953,22 +955,21 @@ mod tests {
         opts.categories = vec![rare];
         let want = serial(&opts);
         let asked = 3;
-        let short = (0..14)
-            .filter(|&i| {
-                let got = want
-                    .iter()
-                    .filter(|e| {
-                        e.scene_id == generator.split_scene(Split::Val, i).expect("a house").id
-                    })
-                    .count();
-                got < asked
-            })
+        let short = ids[..14]
+            .iter()
+            .filter(|id| want.iter().filter(|e| e.scene_id == **id).count() < asked)
             .count();
         assert!(
             short > 0,
             "{rare:?}: no house gave fewer episodes than asked"
         );
         assert_eq!(want.len(), 44, "{rare:?}");
+        // Which episodes first (short to print), then all of each.
+        let keys = |eps: &[Episode]| -> Vec<(String, String)> {
+            eps.iter()
+                .map(|e| (e.scene_id.clone(), e.episode_id.clone()))
+                .collect()
+        };
         for threads in [1, 2, 3] {
             opts.threads = threads;
             let got: Vec<Episode> = plan(&opts)
@@ -976,13 +977,7 @@ mod tests {
                 .into_iter()
                 .map(|p| p.episode)
                 .collect();
-            // Which episodes first (short to print), then all of each.
-            let ids = |eps: &[Episode]| -> Vec<(String, String)> {
-                eps.iter()
-                    .map(|e| (e.scene_id.clone(), e.episode_id.clone()))
-                    .collect()
-            };
-            assert_eq!(ids(&got), ids(&want), "{rare:?} on {threads} threads");
+            assert_eq!(keys(&got), keys(&want), "{rare:?} on {threads} threads");
             assert!(got == want, "{rare:?} on {threads} threads");
         }
     }

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use polars::prelude::*;
 
 use polars_parquet::parquet::CowBuffer;
+use polars_parquet::parquet::metadata::SchemaDescriptor;
 use polars_parquet::parquet::page::{CompressedDataPage, CompressedPage, DataPage, Page};
 use polars_parquet::write::CompressionOptions;
 
@@ -227,6 +228,9 @@ pub struct TableWriter {
     /// Rows a row group ([`ROW_GROUP_ROWS`]; fewer in tests).
     group: usize,
     sealed: Vec<Vec<Vec<KeptPage>>>,
+    /// The table's arrow schema and its parquet form, the same for every rewrite.
+    schema: ArrowSchema,
+    parquet: SchemaDescriptor,
 }
 
 impl TableWriter {
@@ -241,11 +245,22 @@ impl TableWriter {
         rows: Vec<EpisodeRow>,
         group: usize,
     ) -> Result<Self, TableError> {
+        let pe = |source| TableError::Polars {
+            path: path.to_path_buf(),
+            source,
+        };
+        let schema = to_frame(&[])
+            .map_err(pe)?
+            .schema()
+            .to_arrow(CompatLevel::newest());
+        let parquet = polars_parquet::write::to_parquet_schema(&schema).map_err(pe)?;
         let mut w = Self {
             path: path.to_path_buf(),
             rows,
             group: group.max(1),
             sealed: Vec::new(),
+            schema,
+            parquet,
         };
         while w.rows.len() >= (w.sealed.len() + 1) * w.group {
             w.seal()?;
@@ -275,16 +290,13 @@ impl TableWriter {
     /// Encodes the next full group of rows.
     fn seal(&mut self) -> Result<(), TableError> {
         let start = self.sealed.len() * self.group;
-        let group = encode_group(&self.rows[start..start + self.group]).map_err(|source| {
-            TableError::Polars {
-                path: self.path.clone(),
-                source,
-            }
-        })?;
-        let kept = group
-            .iter()
-            .map(|column| column.iter().map(KeptPage::compress).collect())
-            .collect::<PolarsResult<Vec<Vec<KeptPage>>>>()
+        let kept = encode_group(&self.rows[start..start + self.group], &self.parquet)
+            .and_then(|group| {
+                group
+                    .iter()
+                    .map(|column| column.iter().map(KeptPage::compress).collect())
+                    .collect::<PolarsResult<Vec<Vec<KeptPage>>>>()
+            })
             .map_err(|source| TableError::Polars {
                 path: self.path.clone(),
                 source,
@@ -307,12 +319,21 @@ impl TableWriter {
             source,
         };
         let open = &self.rows[self.sealed.len() * self.group..];
-        let last = encode_group(open).map_err(pe)?;
-        let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
         // An empty table has one empty row group, as polars writes it; a table that ends on a
         // full group has no empty one after it.
-        let last = (!open.is_empty() || self.sealed.is_empty()).then_some((open.len(), &last));
-        plain_parquet(&mut file, self.group, &self.sealed, last).map_err(pe)?;
+        let last = (!open.is_empty() || self.sealed.is_empty())
+            .then(|| encode_group(open, &self.parquet).map(|pages| (open.len(), pages)))
+            .transpose()
+            .map_err(pe)?;
+        let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
+        write_parquet(
+            &mut file,
+            self.schema.clone(),
+            self.group,
+            &self.sealed,
+            last,
+        )
+        .map_err(pe)?;
         std::io::Write::flush(&mut file).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(|source| TableError::Io {
             path: path.to_path_buf(),
@@ -338,18 +359,12 @@ fn write_options() -> polars_parquet::write::WriteOptions {
     }
 }
 
-/// The table's arrow schema (the same for any rows).
-fn table_schema() -> PolarsResult<ArrowSchema> {
-    Ok(to_frame(&[])?.schema().to_arrow(CompatLevel::newest()))
-}
-
-/// The encoded pages of `rows` as one row group.
-fn encode_group(rows: &[EpisodeRow]) -> PolarsResult<GroupPages> {
-    use polars_parquet::write::{Encoding, array_to_columns, to_parquet_schema};
+/// The encoded pages of `rows` as one row group of the table whose parquet schema is `parquet`.
+fn encode_group(rows: &[EpisodeRow], parquet: &SchemaDescriptor) -> PolarsResult<GroupPages> {
+    use polars_parquet::write::{Encoding, array_to_columns};
     let mut df = to_frame(rows)?;
     // One record batch: the frame's columns must share their chunking.
     df.rechunk_mut();
-    let parquet = to_parquet_schema(&table_schema()?)?;
     let options = write_options();
     let mut batches = df.iter_chunks(CompatLevel::newest(), false);
     let Some(batch) = batches.next() else {
@@ -393,18 +408,19 @@ impl polars_parquet::write::FallibleStreamingIterator for KeptPages<'_> {
     }
 }
 
-/// Writes a parquet file of the kept row groups (`group` rows each) and then `last` (row count,
-/// encoded pages), if any.
-fn plain_parquet(
+/// Writes a parquet file of schema `schema`: the kept row groups (`group` rows each), then
+/// `last` (row count, encoded pages), if any.
+fn write_parquet(
     out: &mut impl std::io::Write,
+    schema: ArrowSchema,
     group: usize,
     kept: &[Vec<Vec<KeptPage>>],
-    last: Option<(usize, &GroupPages)>,
+    last: Option<(usize, GroupPages)>,
 ) -> PolarsResult<()> {
     use polars_parquet::write::{
         Compressor, DynIter, DynStreamingIterator, FallibleStreamingIterator, FileWriter,
     };
-    let mut writer = FileWriter::try_new(out, table_schema()?, write_options())?;
+    let mut writer = FileWriter::try_new(out, schema, write_options())?;
     for pages in kept {
         let columns = DynIter::new(pages.iter().map(|column| {
             Ok(DynStreamingIterator::new(KeptPages {
@@ -415,9 +431,8 @@ fn plain_parquet(
         writer.write(group as u64, columns)?;
     }
     if let Some((rows, pages)) = last {
-        // The open group's pages are copied: the writer consumes what it writes.
-        let columns = DynIter::new(pages.iter().map(|column| {
-            let pages = DynIter::new(column.iter().map(|page| Ok(Page::Data(page.clone()))));
+        let columns = DynIter::new(pages.into_iter().map(|column| {
+            let pages = DynIter::new(column.into_iter().map(|page| Ok(Page::Data(page))));
             Ok(DynStreamingIterator::new(
                 Compressor::new(pages, CompressionOptions::Uncompressed, Vec::new())
                     .map_err(PolarsError::from),
