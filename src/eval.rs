@@ -1,7 +1,8 @@
 //! The evaluation loop: the episodes of a run, an agent, and the recorders.
 //!
-//! Episodes run on worker threads; each yields a whole [`EpisodeRecord`], and the sinks receive
-//! them in episode order, so every file is the same whatever the thread count. A window bounds
+//! Episodes run on worker threads; each yields a whole [`EpisodeRecord`] and its `.rrd` encoding
+//! (most of the recording's work, which needs nothing of the file), and the sinks receive them
+//! in episode order, so every file is the same whatever the thread count. A window bounds
 //! how far workers run ahead of the writer, so memory stays flat however many episodes there are.
 
 use std::collections::BTreeMap;
@@ -15,7 +16,7 @@ use zson_agent::frontier::{FrontierParams, FrontierPolicy};
 use zson_agent::policy::{self, Policy};
 use zson_agent::semnav::{self, SemNavPolicy};
 use zson_record::mcap_writer::McapWriter;
-use zson_record::rrd::RrdWriter;
+use zson_record::rrd::{EncodedStores, RrdEncoder, RrdWriter};
 use zson_record::schema::{
     CameraInfo, EpisodeOutcome, EpisodeRecord, EpisodeStart, ImageData, SceneBox, StepRecord,
 };
@@ -613,11 +614,24 @@ impl Sinks {
         Ok(())
     }
 
-    /// Writes one episode to every file: recordings first, the table last, so that the table
-    /// never lists an episode the recordings lack.
-    pub fn write(&mut self, ep: &EpisodeRecord, run_index: usize) -> Result<()> {
-        if let Some(w) = &mut self.rrd {
-            w.write(ep, run_index as u64)?;
+    /// What encodes episodes for these files on the workers' threads.
+    pub fn encoder(&self) -> EpisodeEncoder {
+        EpisodeEncoder {
+            rrd: self.rrd.as_ref().map(RrdWriter::encoder),
+        }
+    }
+
+    /// Writes one episode, with its encoding from [`Sinks::encoder`], to every file:
+    /// recordings first, the table last, so that the table never lists an episode the
+    /// recordings lack.
+    pub fn write_encoded(
+        &mut self,
+        ep: &EpisodeRecord,
+        encoded: EncodedEpisode,
+        run_index: usize,
+    ) -> Result<()> {
+        if let (Some(w), Some(e)) = (&mut self.rrd, encoded.rrd) {
+            w.append_encoded(e)?;
         }
         if let Some(w) = &mut self.mcap {
             w.write(ep)?;
@@ -637,6 +651,32 @@ impl Sinks {
             w.finish()?;
         }
         Ok(())
+    }
+}
+
+/// Encodes episodes for a run's files on any thread: the `.rrd`'s messages, most of its
+/// writer's work, so that the one thread that writes in episode order is not the bottleneck.
+#[derive(Debug, Clone)]
+pub struct EpisodeEncoder {
+    rrd: Option<RrdEncoder>,
+}
+
+/// An episode encoded by [`EpisodeEncoder`].
+#[derive(Debug)]
+pub struct EncodedEpisode {
+    rrd: Option<EncodedStores>,
+}
+
+impl EpisodeEncoder {
+    /// Encodes episode `ep`, the run's `run_index`-th.
+    pub fn encode(&self, ep: &EpisodeRecord, run_index: usize) -> Result<EncodedEpisode> {
+        Ok(EncodedEpisode {
+            rrd: self
+                .rrd
+                .as_ref()
+                .map(|r| r.episode(ep, run_index as u64))
+                .transpose()?,
+        })
     }
 }
 
@@ -737,7 +777,8 @@ pub fn run_planned(
     let written = Mutex::new(first);
     let room = Condvar::new();
     let abort = AtomicBool::new(false);
-    let (tx, rx) = mpsc::sync_channel::<(usize, Result<EpisodeRecord>)>(window);
+    let (tx, rx) = mpsc::sync_channel::<(usize, Result<(EpisodeRecord, EncodedEpisode)>)>(window);
+    let episode_encoder = &sinks.inner.encoder();
     let outcome: Result<()> = std::thread::scope(|scope| {
         for _ in 0..threads {
             let tx = tx.clone();
@@ -784,12 +825,18 @@ pub fn run_planned(
                         if abort.load(Ordering::SeqCst) {
                             return;
                         }
-                        let r = worker.run(&plan[i]).with_context(|| {
-                            format!(
-                                "episode {} of {}",
-                                plan[i].episode.episode_id, plan[i].episode.scene_id
-                            )
-                        });
+                        let r = worker
+                            .run(&plan[i])
+                            .and_then(|ep| {
+                                let e = episode_encoder.encode(&ep, plan[i].run_index)?;
+                                Ok((ep, e))
+                            })
+                            .with_context(|| {
+                                format!(
+                                    "episode {} of {}",
+                                    plan[i].episode.episode_id, plan[i].episode.scene_id
+                                )
+                            });
                         if tx.send((i, r)).is_err() {
                             return;
                         }
@@ -798,7 +845,7 @@ pub fn run_planned(
             });
         }
         drop(tx);
-        let mut pending: BTreeMap<usize, EpisodeRecord> = BTreeMap::new();
+        let mut pending: BTreeMap<usize, (EpisodeRecord, EncodedEpisode)> = BTreeMap::new();
         let mut expect = first;
         let stop = |e: anyhow::Error| {
             abort.store(true, Ordering::SeqCst);
@@ -812,8 +859,11 @@ pub fn run_planned(
                 }
                 Err(e) => return stop(e),
             }
-            while let Some(ep) = pending.remove(&expect) {
-                if let Err(e) = sinks.inner.write(&ep, plan[expect].run_index) {
+            while let Some((ep, encoded)) = pending.remove(&expect) {
+                if let Err(e) = sinks
+                    .inner
+                    .write_encoded(&ep, encoded, plan[expect].run_index)
+                {
                     return stop(e);
                 }
                 results.push(EpisodeResult {

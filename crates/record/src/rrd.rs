@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use re_log_encoding::{
     Compression, CrateVersion, Encodable, Encoder, EncodingOptions, MessageHeader, MessageKind,
-    RrdManifestBuilder, StreamFooter, StreamFooterEntry, ToTransport,
+    RawRrdManifest, RrdManifestBuilder, StreamFooter, StreamFooterEntry, ToTransport,
 };
 use rerun::external::re_log_types::external::re_tuid::Tuid;
 use rerun::external::re_log_types::{
@@ -80,10 +80,9 @@ pub enum RrdError {
 /// Writes a run's episodes to one `.rrd` file.
 pub struct RrdWriter {
     path: PathBuf,
-    encoder: Encoder<BufWriter<File>>,
+    /// The file, its stream header written; messages arrive encoded (see [`EncodedStores`]).
+    file: BufWriter<File>,
     application_id: &'static str,
-    /// The footer's manifest of the store being written (each store's messages are contiguous).
-    manifest: Option<(StoreId, RrdManifestBuilder)>,
     /// The footer so far: each store's manifest, encoded as soon as the store is complete, in
     /// file order (rerun's own encoder keeps them in a hash map, written in a per-process random
     /// order, and in memory until the end). An anonymous temporary file, so memory stays flat.
@@ -93,6 +92,138 @@ pub struct RrdWriter {
     footer_hash: xxhash_rust::xxh32::Xxh32,
     /// Bytes written to the `.rrd` so far.
     written: u64,
+}
+
+/// Whole stores' messages encoded as the `.rrd` holds them, with each store's footer manifest
+/// whose chunk offsets count from the start of these bytes. Encoding is most of the sink's work
+/// and needs nothing of the file, so it runs on any thread ([`RrdEncoder`]); the writer only
+/// appends the bytes and moves the offsets to where they landed.
+#[derive(Debug)]
+pub struct EncodedStores {
+    bytes: Vec<u8>,
+    manifests: Vec<RawRrdManifest>,
+}
+
+impl EncodedStores {
+    /// Encodes `messages` (whole stores, each store's messages contiguous).
+    fn new(messages: &[Message]) -> Result<Self, String> {
+        let header = MessageHeader::ENCODED_SIZE_BYTES as u64;
+        let mut bytes = Vec::new();
+        let mut manifests = Vec::new();
+        let mut open: Option<(StoreId, RrdManifestBuilder)> = None;
+        for (m, chunk_batch) in messages {
+            let transport = m
+                .to_transport(Compression::LZ4)
+                .map_err(|e| e.to_string())?;
+            // The bytes rerun's encoder writes for the message (its header, then the message).
+            let start = bytes.len() as u64;
+            transport
+                .to_rrd_bytes(&mut bytes)
+                .map_err(|e| e.to_string())?;
+            let span = re_span::Span {
+                start: start + header,
+                len: bytes.len() as u64 - start - header,
+            };
+            if let LogMsg::ArrowMsg(store, msg) = m {
+                if open.as_ref().is_some_and(|(s, _)| s != store) {
+                    manifests.extend(open.take().map(manifest).transpose()?);
+                }
+                let parsed;
+                let batch = match chunk_batch {
+                    Some(b) => b,
+                    None => {
+                        parsed = re_sorbet::ChunkBatch::try_from(&msg.batch)
+                            .map_err(|e| e.to_string())?;
+                        &parsed
+                    }
+                };
+                let (_, builder) =
+                    open.get_or_insert_with(|| (store.clone(), RrdManifestBuilder::default()));
+                builder
+                    .append(batch, span, transport.byte_size_uncompressed())
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        manifests.extend(open.map(manifest).transpose()?);
+        Ok(Self { bytes, manifests })
+    }
+
+    /// The encoded size in bytes.
+    pub fn len(&self) -> usize {
+        self.bytes.len()
+    }
+
+    /// True when nothing was encoded.
+    pub fn is_empty(&self) -> bool {
+        self.bytes.is_empty()
+    }
+}
+
+/// A store's manifest, its columns in a fixed order (see [`canonical_columns`]).
+fn manifest((store, builder): (StoreId, RrdManifestBuilder)) -> Result<RawRrdManifest, String> {
+    let mut m = builder.build(store).map_err(|e| e.to_string())?;
+    m.data = canonical_columns(&m.data).map_err(|e| e.to_string())?;
+    // Rerun builds the schema from a hash map too; its hash sorts the fields already.
+    let mut fields = m.sorbet_schema.fields().to_vec();
+    fields.sort();
+    m.sorbet_schema = rerun::external::arrow::datatypes::Schema::new_with_metadata(
+        fields,
+        m.sorbet_schema.metadata().clone(),
+    );
+    Ok(m)
+}
+
+/// `m` with its chunks' byte offsets moved on by `base` (where its bytes start in the file).
+fn moved(
+    mut m: RawRrdManifest,
+    base: u64,
+) -> Result<RawRrdManifest, rerun::external::arrow::error::ArrowError> {
+    use rerun::external::arrow::array::{Array, AsArray, RecordBatch, UInt64Array};
+    use rerun::external::arrow::datatypes::UInt64Type;
+    let i = m
+        .data
+        .schema()
+        .index_of(RawRrdManifest::FIELD_CHUNK_BYTE_OFFSET)?;
+    let offsets = m
+        .data
+        .column(i)
+        .as_primitive_opt::<UInt64Type>()
+        .ok_or_else(|| {
+            rerun::external::arrow::error::ArrowError::SchemaError(
+                "the manifest's chunk offsets are not u64".into(),
+            )
+        })?;
+    if offsets.null_count() > 0 {
+        return Err(rerun::external::arrow::error::ArrowError::SchemaError(
+            "the manifest has chunks without offsets".into(),
+        ));
+    }
+    let mut columns = m.data.columns().to_vec();
+    columns[i] = std::sync::Arc::new(UInt64Array::from_iter_values(
+        offsets.values().iter().map(|o| o + base),
+    ));
+    m.data = RecordBatch::try_new(m.data.schema(), columns)?;
+    Ok(m)
+}
+
+/// Encodes episodes for an [`RrdWriter`] on any thread (its errors name the writer's file).
+#[derive(Debug, Clone)]
+pub struct RrdEncoder {
+    path: PathBuf,
+    application_id: &'static str,
+}
+
+impl RrdEncoder {
+    /// One episode as its own recording; `ordinal` is its position in the run (ids derive from
+    /// it, so it must be the same whenever the same episode is written).
+    pub fn episode(&self, ep: &EpisodeRecord, ordinal: u64) -> Result<EncodedStores, RrdError> {
+        episode_messages(self.application_id, ep, ordinal)
+            .and_then(|m| EncodedStores::new(&m))
+            .map_err(|message| RrdError::Rerun {
+                path: self.path.clone(),
+                message,
+            })
+    }
 }
 
 /// Fixed origin of the ids' clock part (2026-01-01T00:00:00Z): ids stay valid TUIDs without
@@ -121,12 +252,16 @@ impl Ids {
 
 type Row = (RowId, TimePoint, Vec<rerun::SerializedComponentBatch>);
 
+/// A message and, for a chunk this writer built, its batch as rerun's chunk batch, which the
+/// footer's manifest reads (so the manifest need not parse the message's batch back).
+type Message = (LogMsg, Option<re_sorbet::ChunkBatch>);
+
 /// Collects rows per entity and turns them into chunks, in the order entities first appear.
 struct ChunkLog {
     store: StoreId,
     ids: Ids,
     open: Vec<(EntityPath, Vec<Row>)>,
-    messages: Vec<LogMsg>,
+    messages: Vec<Message>,
     error: Option<String>,
 }
 
@@ -172,10 +307,22 @@ impl ChunkLog {
         for (row_id, tp, batches) in rows {
             b = b.with_serialized_batches(row_id, tp, batches);
         }
-        match b.build().and_then(|c| c.to_arrow_msg()) {
-            Ok(msg) => self
-                .messages
-                .push(LogMsg::ArrowMsg(self.store.clone(), msg)),
+        let built = b
+            .build()
+            .and_then(|c| Ok((c.id().as_tuid(), c.to_chunk_batch()?)));
+        match built {
+            // What `Chunk::to_arrow_msg` makes, the chunk batch kept.
+            Ok((chunk_id, batch)) => self.messages.push((
+                LogMsg::ArrowMsg(
+                    self.store.clone(),
+                    rerun::external::re_log_types::ArrowMsg {
+                        chunk_id,
+                        batch: (&batch).into(),
+                        on_release: None,
+                    },
+                ),
+                Some(batch),
+            )),
             Err(e) => {
                 self.error.get_or_insert(e.to_string());
             }
@@ -183,7 +330,7 @@ impl ChunkLog {
     }
 
     /// Seals every open chunk and returns the messages.
-    fn finish(mut self) -> Result<Vec<LogMsg>, String> {
+    fn finish(mut self) -> Result<Vec<Message>, String> {
         for (entity, rows) in std::mem::take(&mut self.open) {
             self.seal(entity, rows);
         }
@@ -210,15 +357,23 @@ impl RrdWriter {
             path: path.to_path_buf(),
             source,
         })?;
-        let encoder = Encoder::new_eager(
+        // Rerun's encoder writes the stream header; the messages are encoded on their own.
+        let stream_header = Encoder::new_eager(
             CrateVersion::LOCAL,
             EncodingOptions::PROTOBUF_COMPRESSED,
-            BufWriter::new(file),
+            Vec::new(),
         )
+        .and_then(|e| e.into_inner())
         .map_err(|e| RrdError::Rerun {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
+        let mut file = BufWriter::new(file);
+        file.write_all(&stream_header)
+            .map_err(|source| RrdError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
         let dir = path
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
@@ -229,13 +384,12 @@ impl RrdWriter {
         })?;
         let w = Self {
             path: path.to_path_buf(),
-            encoder,
+            file,
             application_id,
-            manifest: None,
             footer: BufWriter::new(footer),
             footer_len: 0,
             footer_hash: xxhash_rust::xxh32::Xxh32::new(StreamFooter::CRC_SEED),
-            written: 0,
+            written: stream_header.len() as u64,
         };
         Ok(w)
     }
@@ -265,7 +419,7 @@ impl RrdWriter {
                 log.row_at(entity.clone(), tp, &rerun::Scalars::single(v));
             }
         }
-        let mut messages = vec![store_info(&store)];
+        let mut messages = vec![(store_info(&store), None)];
         messages.extend(log.finish().map_err(|m| self.rerun(m))?);
         self.append(&messages)
     }
@@ -277,86 +431,60 @@ impl RrdWriter {
         }
     }
 
-    fn append(&mut self, messages: &[LogMsg]) -> Result<(), RrdError> {
-        for m in messages {
-            let transport = m
-                .to_transport(Compression::LZ4)
-                .map_err(|e| self.rerun(e))?;
-            // SAFETY: the message is compressed as the encoder's options say (PROTOBUF_COMPRESSED
-            // is LZ4); the footer the encoder then skips is written by `finish`.
-            #[allow(unsafe_code)]
-            let (span, size) = unsafe { self.encoder.append_transport_without_footer(&transport) }
-                .map_err(|e| self.rerun(e))?;
-            self.written = span.start + span.len;
-            if let LogMsg::ArrowMsg(store, msg) = m {
-                if self.manifest.as_ref().is_some_and(|(s, _)| s != store) {
-                    self.seal_manifest()?;
-                }
-                let batch =
-                    re_sorbet::ChunkBatch::try_from(&msg.batch).map_err(|e| self.rerun(e))?;
-                let (_, builder) = self
-                    .manifest
-                    .get_or_insert_with(|| (store.clone(), RrdManifestBuilder::default()));
-                builder
-                    .append(&batch, span, size)
-                    .map_err(|e| RrdError::Rerun {
-                        path: self.path.clone(),
-                        message: e.to_string(),
-                    })?;
-            }
-        }
-        // Callers append whole stores (the blueprint, an episode): its manifest is complete.
-        self.seal_manifest()?;
-        self.encoder.flush_blocking().map_err(|e| RrdError::Io {
-            path: self.path.clone(),
-            source: std::io::Error::other(e.to_string()),
-        })
+    fn append(&mut self, messages: &[Message]) -> Result<(), RrdError> {
+        let encoded = EncodedStores::new(messages).map_err(|m| self.rerun(m))?;
+        self.append_encoded(encoded)
     }
 
-    /// Encodes the current store's manifest into the footer.
-    fn seal_manifest(&mut self) -> Result<(), RrdError> {
-        use re_protos::external::prost::Message as _;
-        let Some((store, builder)) = self.manifest.take() else {
-            return Ok(());
-        };
-        let mut m = builder.build(store).map_err(|e| self.rerun(e))?;
-        m.data = canonical_columns(&m.data).map_err(|e| self.rerun(e))?;
-        // Rerun builds the schema from a hash map too; its hash sorts the fields already.
-        let mut fields = m.sorbet_schema.fields().to_vec();
-        fields.sort();
-        m.sorbet_schema = rerun::external::arrow::datatypes::Schema::new_with_metadata(
-            fields,
-            m.sorbet_schema.metadata().clone(),
-        );
-        let proto = m.to_transport(()).map_err(|e| self.rerun(e))?;
-        // A footer with one manifest encodes as that manifest's entry of the repeated field:
-        // the entries of all stores, one after the other, are the footer with all of them.
-        let bytes = re_protos::log_msg::v1alpha1::RrdFooter {
-            manifests: vec![proto],
+    /// The encoder of this writer's episodes, for other threads.
+    pub fn encoder(&self) -> RrdEncoder {
+        RrdEncoder {
+            path: self.path.clone(),
+            application_id: self.application_id,
         }
-        .encode_to_vec();
-        self.footer_hash.update(&bytes);
-        self.footer_len += bytes.len() as u64;
-        self.footer
-            .write_all(&bytes)
-            .map_err(|source| RrdError::Io {
-                path: self.path.clone(),
-                source,
-            })
+    }
+
+    /// Appends stores encoded by [`RrdEncoder`] (or [`EncodedStores::new`]), their manifests to
+    /// the footer, and flushes the file.
+    pub fn append_encoded(&mut self, encoded: EncodedStores) -> Result<(), RrdError> {
+        use re_protos::external::prost::Message as _;
+        let io = |path: &Path, source| RrdError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        self.file
+            .write_all(&encoded.bytes)
+            .map_err(|e| io(&self.path, e))?;
+        let base = self.written;
+        self.written += encoded.bytes.len() as u64;
+        for m in encoded.manifests {
+            let m = moved(m, base).map_err(|e| self.rerun(e))?;
+            let proto = m.to_transport(()).map_err(|e| self.rerun(e))?;
+            // A footer with one manifest encodes as that manifest's entry of the repeated field:
+            // the entries of all stores, one after the other, are the footer with all of them.
+            let bytes = re_protos::log_msg::v1alpha1::RrdFooter {
+                manifests: vec![proto],
+            }
+            .encode_to_vec();
+            self.footer_hash.update(&bytes);
+            self.footer_len += bytes.len() as u64;
+            self.footer
+                .write_all(&bytes)
+                .map_err(|e| io(&self.path, e))?;
+        }
+        self.file.flush().map_err(|e| io(&self.path, e))
     }
 
     /// Appends one episode as its own recording; `ordinal` is its position in the run (ids derive
     /// from it, so it must be the same whenever the same episode is written).
     pub fn write(&mut self, ep: &EpisodeRecord, ordinal: u64) -> Result<(), RrdError> {
-        let messages =
-            episode_messages(self.application_id, ep, ordinal).map_err(|m| self.rerun(m))?;
-        self.append(&messages)
+        let encoded = self.encoder().episode(ep, ordinal)?;
+        self.append_encoded(encoded)
     }
 
     /// Closes the stream with rerun's end marker and footer (the manifests that let readers
     /// find each recording's chunks without a scan) and flushes the file.
-    pub fn finish(mut self) -> Result<(), RrdError> {
-        self.seal_manifest()?;
+    pub fn finish(self) -> Result<(), RrdError> {
         let path = self.path.clone();
         let io = |source| RrdError::Io {
             path: path.clone(),
@@ -376,7 +504,7 @@ impl RrdWriter {
         .to_rrd_bytes(&mut out)
         .map_err(|e| err(&e))?;
         let footer_offset = self.written + out.len() as u64;
-        let mut file = self.encoder.into_inner().map_err(|e| err(&e))?;
+        let mut file = self.file;
         file.write_all(&out).map_err(io)?;
         let mut footer = self.footer.into_inner().map_err(|e| io(e.into_error()))?;
         footer.seek(SeekFrom::Start(0)).map_err(io)?;
@@ -497,7 +625,7 @@ fn episode_messages(
     application_id: &'static str,
     ep: &EpisodeRecord,
     ordinal: u64,
-) -> Result<Vec<LogMsg>, String> {
+) -> Result<Vec<Message>, String> {
     let start = &ep.start;
     let store = StoreId::recording(application_id, recording_id(ep));
     let mut log = ChunkLog::new(store.clone(), ordinal);
@@ -674,7 +802,7 @@ fn episode_messages(
         &rerun::TextDocument::new(format!("```json\n{outcome}\n```"))
             .with_media_type(rerun::MediaType::markdown()),
     );
-    let mut messages = vec![store_info(&store)];
+    let mut messages = vec![(store_info(&store), None)];
     messages.extend(log.finish()?);
     Ok(messages)
 }
@@ -892,7 +1020,7 @@ fn layout() -> Part {
 }
 
 /// The blueprint store: the layout, made the application's default.
-fn blueprint_messages(application_id: &'static str) -> Result<Vec<LogMsg>, String> {
+fn blueprint_messages(application_id: &'static str) -> Result<Vec<Message>, String> {
     let store = StoreId::new(StoreKind::Blueprint, application_id, "zson_layout");
     let mut log = ChunkLog::new(store.clone(), 0);
     let tp = TimePoint::default().with(Timeline::new_sequence("blueprint"), 0);
@@ -908,14 +1036,15 @@ fn blueprint_messages(application_id: &'static str) -> Result<Vec<LogMsg>, Strin
             .with_auto_layout(false)
             .with_auto_views(false),
     );
-    let mut messages = vec![store_info(&store)];
+    let mut messages = vec![(store_info(&store), None)];
     messages.extend(log.finish()?);
-    messages.push(LogMsg::BlueprintActivationCommand(
-        BlueprintActivationCommand {
+    messages.push((
+        LogMsg::BlueprintActivationCommand(BlueprintActivationCommand {
             blueprint_id: store,
             make_active: true,
             make_default: true,
-        },
+        }),
+        None,
     ));
     Ok(messages)
 }
@@ -929,7 +1058,7 @@ pub fn copy_episodes(from: &Path, to: &mut RrdWriter, n: usize) -> Result<Vec<St
         source,
     })?;
     let mut ids: Vec<String> = Vec::new();
-    let mut batch: Vec<LogMsg> = Vec::new();
+    let mut batch: Vec<Message> = Vec::new();
     for msg in DecoderApp::decode_lazy(std::io::BufReader::with_capacity(1 << 20, file)) {
         // A torn tail ends the copy: the episode it belonged to is not complete.
         let Ok(msg) = msg else { break };
@@ -948,7 +1077,7 @@ pub fn copy_episodes(from: &Path, to: &mut RrdWriter, n: usize) -> Result<Vec<St
             }
             ids.push(rec);
         }
-        batch.push(msg);
+        batch.push((msg, None));
     }
     // The last episode is complete only if the file went on past it; `n` completed episodes
     // (from the table) guarantee that for all of them.
@@ -996,12 +1125,85 @@ mod tests {
         assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&copy).unwrap());
     }
 
+    /// Episodes encoded on other threads, finishing in any order, then appended in run order:
+    /// the file is the one written episode by episode, and every chunk its footer lists lies at
+    /// the offset the footer gives (its manifest's offsets were moved to where its bytes landed).
+    #[test]
+    fn episodes_encoded_elsewhere_land_where_the_footer_says() {
+        use re_log_encoding::{Decodable as _, ToApplication as _};
+        use re_protos::external::prost::Message as _;
+        let dir = tempfile::tempdir().unwrap();
+        let eps: Vec<_> = [3, 70, 0, 12]
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| fixture::episode("s/0", i as u32, n))
+            .collect();
+        let direct = dir.path().join("direct.rrd");
+        write(&direct, &eps);
+        let path = dir.path().join("threads.rrd");
+        let mut w = RrdWriter::create(&path, "zson_test").unwrap();
+        let encoder = w.encoder();
+        let mut encoded: Vec<(usize, EncodedStores)> = std::thread::scope(|s| {
+            let handles: Vec<_> = eps
+                .iter()
+                .enumerate()
+                .rev()
+                .map(|(i, e)| {
+                    let encoder = &encoder;
+                    s.spawn(move || (i, encoder.episode(e, i as u64).unwrap()))
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        encoded.sort_by_key(|(i, _)| *i);
+        for (_, e) in encoded {
+            assert!(!e.is_empty());
+            w.append_encoded(e).unwrap();
+        }
+        w.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(bytes, std::fs::read(&direct).unwrap());
+
+        let tail =
+            StreamFooter::from_rrd_bytes(&bytes[bytes.len() - StreamFooter::ENCODED_SIZE_BYTES..])
+                .unwrap();
+        let span = tail.entries[0].rrd_footer_byte_span_from_start_excluding_header;
+        let footer = re_protos::log_msg::v1alpha1::RrdFooter::decode(
+            &bytes[span.start as usize..(span.start + span.len) as usize],
+        )
+        .unwrap();
+        // The blueprint's store and one per episode.
+        assert_eq!(footer.manifests.len(), 1 + eps.len());
+        let mut chunks = 0;
+        for m in &footer.manifests {
+            let m: RawRrdManifest = m.to_application(()).unwrap();
+            let ids = m.col_chunk_id().unwrap();
+            let offsets = m.col_chunk_byte_offset().unwrap();
+            let sizes = m.col_chunk_byte_size().unwrap();
+            for ((id, at), len) in ids.zip(offsets).zip(sizes) {
+                let (at, len) = (at as usize, len as usize);
+                let head = MessageHeader::from_rrd_bytes(
+                    &bytes[at - MessageHeader::ENCODED_SIZE_BYTES..at],
+                )
+                .unwrap();
+                assert!(matches!(head.kind, MessageKind::ArrowMsg));
+                assert_eq!(head.len as usize, len);
+                let msg =
+                    re_protos::log_msg::v1alpha1::ArrowMsg::decode(&bytes[at..at + len]).unwrap();
+                let got = Tuid::try_from(msg.chunk_id.unwrap()).unwrap();
+                assert_eq!(ChunkId::from_tuid(got), id);
+                chunks += 1;
+            }
+        }
+        assert!(chunks > 4 * 15, "{chunks} chunks");
+    }
+
     #[test]
     fn chunks_hold_at_most_the_row_limit() {
         let ep = fixture::episode("s/0", 0, 150);
         let msgs = episode_messages("zson_test", &ep, 0).unwrap();
         let mut rgb_chunks = 0;
-        for m in &msgs {
+        for (m, _) in &msgs {
             if let LogMsg::ArrowMsg(_, a) = m {
                 assert!(a.batch.num_rows() <= ROWS_PER_CHUNK);
                 let c = Chunk::from_arrow_msg(a).unwrap();
