@@ -1,8 +1,9 @@
 //! The evaluation loop: the episodes of a run, an agent, and the recorders.
 //!
-//! Episodes run on worker threads; each yields a whole [`EpisodeRecord`] and its `.rrd` encoding
-//! (most of the recording's work, which needs nothing of the file), and the sinks receive them
-//! in episode order, so every file is the same whatever the thread count. A window bounds
+//! Episodes run on worker threads; each yields a whole [`EpisodeRecord`] and, when there are
+//! several workers, its `.rrd` encoding (most of the recording's work, which needs nothing of the
+//! file), and the sinks receive them in episode order, so every file is the same whatever the
+//! thread count. A window bounds
 //! how far workers run ahead of the writer, so memory stays flat however many episodes there are.
 
 use std::collections::BTreeMap;
@@ -744,6 +745,9 @@ pub fn run(
     run_planned(opts, &plan, progress)
 }
 
+/// A worker's episode, with its encoding when the worker made it.
+type Finished = (EpisodeRecord, Option<EncodedEpisode>);
+
 /// Runs the episodes of `plan` (from [`plan`]) and writes the files.
 pub fn run_planned(
     opts: &EvalOptions,
@@ -777,8 +781,11 @@ pub fn run_planned(
     let written = Mutex::new(first);
     let room = Condvar::new();
     let abort = AtomicBool::new(false);
-    let (tx, rx) = mpsc::sync_channel::<(usize, Result<(EpisodeRecord, EncodedEpisode)>)>(window);
+    let (tx, rx) = mpsc::sync_channel::<(usize, Result<Finished>)>(window);
     let episode_encoder = &sinks.inner.encoder();
+    // With one worker the writer has time to spare (the two threads were balanced with the
+    // encoding on the writer); with more, the writer alone would cap the run.
+    let encode_on_workers = threads > 1;
     let outcome: Result<()> = std::thread::scope(|scope| {
         for _ in 0..threads {
             let tx = tx.clone();
@@ -828,7 +835,9 @@ pub fn run_planned(
                         let r = worker
                             .run(&plan[i])
                             .and_then(|ep| {
-                                let e = episode_encoder.encode(&ep, plan[i].run_index)?;
+                                let e = encode_on_workers
+                                    .then(|| episode_encoder.encode(&ep, plan[i].run_index))
+                                    .transpose()?;
                                 Ok((ep, e))
                             })
                             .with_context(|| {
@@ -845,7 +854,7 @@ pub fn run_planned(
             });
         }
         drop(tx);
-        let mut pending: BTreeMap<usize, (EpisodeRecord, EncodedEpisode)> = BTreeMap::new();
+        let mut pending: BTreeMap<usize, Finished> = BTreeMap::new();
         let mut expect = first;
         let stop = |e: anyhow::Error| {
             abort.store(true, Ordering::SeqCst);
@@ -860,10 +869,13 @@ pub fn run_planned(
                 Err(e) => return stop(e),
             }
             while let Some((ep, encoded)) = pending.remove(&expect) {
-                if let Err(e) = sinks
-                    .inner
-                    .write_encoded(&ep, encoded, plan[expect].run_index)
-                {
+                let run_index = plan[expect].run_index;
+                let done = match encoded {
+                    Some(e) => Ok(e),
+                    None => episode_encoder.encode(&ep, run_index),
+                }
+                .and_then(|e| sinks.inner.write_encoded(&ep, e, run_index));
+                if let Err(e) = done {
                     return stop(e);
                 }
                 results.push(EpisodeResult {
