@@ -112,6 +112,7 @@ impl EncodedStores {
         let mut manifests = Vec::new();
         let mut open: Option<(StoreId, RrdManifestBuilder)> = None;
         for (m, chunk_batch) in messages {
+            // LZ4, as the stream header's `PROTOBUF_COMPRESSED` declares.
             let transport = m
                 .to_transport(Compression::LZ4)
                 .map_err(|e| e.to_string())?;
