@@ -3,8 +3,8 @@
 //! Episodes run on worker threads; each yields a whole [`EpisodeRecord`] and, when there are
 //! several workers, its `.rrd` encoding (most of the recording's work, which needs nothing of the
 //! file), and the sinks receive them in episode order, so every file is the same whatever the
-//! thread count. A window bounds
-//! how far workers run ahead of the writer, so memory stays flat however many episodes there are.
+//! thread count. A window bounds how far workers run ahead of the writer, so memory stays flat
+//! however many episodes there are.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

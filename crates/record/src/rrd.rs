@@ -149,11 +149,6 @@ impl EncodedStores {
         Ok(Self { bytes, manifests })
     }
 
-    /// The encoded size in bytes.
-    pub fn len(&self) -> usize {
-        self.bytes.len()
-    }
-
     /// True when nothing was encoded.
     pub fn is_empty(&self) -> bool {
         self.bytes.is_empty()
