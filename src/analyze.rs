@@ -42,14 +42,18 @@ pub fn for_each_episode(
             f(i, ep)?;
         }
         if eps.truncated() {
-            eprintln!(
-                "zson-analyze: {}: cut short ({}); its complete episodes are read",
-                path.display(),
-                eps.cut().unwrap_or_else(|| "no footer".into())
-            );
+            warn_cut(path, &eps.cut().unwrap_or_else(|| "no footer".into()));
         }
     }
     Ok(())
+}
+
+/// Says on stderr that a recording was cut short (its writer was killed) and where.
+pub fn warn_cut(path: &Path, cut: &str) {
+    eprintln!(
+        "zson-analyze: {}: cut short ({cut}); its complete episodes are read",
+        path.display()
+    );
 }
 
 /// One run's estimates, a group each (None where it has no episode of the group).

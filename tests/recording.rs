@@ -14,6 +14,7 @@ use zson_record::table::read_table;
 use zson_record::tools::PythonEnv;
 
 const EVAL: &str = env!("CARGO_BIN_EXE_zson-eval");
+const ANALYZE: &str = env!("CARGO_BIN_EXE_zson-analyze");
 const SCRIPTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts");
 
 mod common;
@@ -413,6 +414,60 @@ fn a_killed_run_keeps_its_episodes_and_resume_finishes_it_exactly() {
         );
     }
     assert!(!part.rrd.with_extension("rrd.resume").exists());
+}
+
+/// A writer killed while a chunk is open leaves the mcap writer's placeholder chunk header (its
+/// length, sizes and CRC all ones) in the file. The kill above lands there only when its timing
+/// falls inside a chunk; this makes that file on purpose and reads it with every reader.
+#[test]
+fn a_file_cut_inside_the_chunk_being_written_reads_back_in_rust_python_and_analyze() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Run::new(dir.path(), "run");
+    run.eval(&["--config", "A", "--agent", "oracle", "--episodes", "3"]);
+    let rows = read_table(&run.table()).unwrap();
+    let mut bytes = std::fs::read(&run.mcap).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a finished file has a summary");
+    let last = summary
+        .chunk_indexes
+        .iter()
+        .max_by_key(|c| c.chunk_start_offset)
+        .expect("chunks");
+    let (at, len) = (last.chunk_start_offset as usize, last.chunk_length as usize);
+    let h = at + 9; // the chunk header, after the opcode and the record length
+    let compression = u32::from_le_bytes(bytes[h + 28..h + 32].try_into().unwrap()) as usize;
+    bytes[at + 1..h].fill(0xff);
+    bytes[h..h + 16].fill(0);
+    bytes[h + 16..h + 28].fill(0xff);
+    bytes[h + 32 + compression..h + 40 + compression].fill(0xff);
+    let torn = dir.path().join("torn.mcap");
+    std::fs::write(&torn, &bytes[..at + len / 2]).unwrap();
+    let n = rows.len() - 1;
+
+    let eps = read_episodes(&torn, ReadOptions { images: true }).unwrap();
+    assert_eq!(eps.len(), n);
+    for (e, r) in eps.iter().zip(&rows) {
+        assert_eq!(e.outcome, r.outcome);
+    }
+    let py = python("read_mcap.py", &[torn.to_str().unwrap()]);
+    assert_eq!(py["torn"], true, "{}", py["error"]);
+    let ends = py["episode"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "end")
+        .count();
+    assert_eq!(ends, n, "python read {ends} complete episodes of {n}");
+    let o = Command::new(ANALYZE)
+        .args(["summary", torn.to_str().unwrap(), "--format", "json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("torn.mcap: cut short"), "{err}");
+    let out: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(out["overall"]["success"]["n"], n, "{out}");
 }
 
 #[test]

@@ -1,11 +1,13 @@
 //! zson-analyze: how good is an agent, from its recordings (episodes.parquet, .mcap).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use zson::analyze::{HeatmapSource, for_each_episode, plots, training_curves, triage_report};
+use zson::analyze::{
+    HeatmapSource, for_each_episode, plots, training_curves, triage_report, warn_cut,
+};
 use zson::diagnostics::alignment_set;
 use zson_agent::encoder;
 use zson_analysis::clip::{alignment, episode_similarity, episodes_table};
@@ -180,6 +182,15 @@ fn check_labels(label: &[String], inputs: usize, what: &str) -> Result<()> {
     Ok(())
 }
 
+/// One file's run label and episodes, saying on stderr when a recording was cut short.
+fn loaded(f: &Path, label: Option<&str>) -> Result<(String, Vec<EpisodeRow>)> {
+    let l = load_file(f, label)?;
+    if let Some(cut) = &l.cut {
+        warn_cut(f, cut);
+    }
+    Ok((l.run, l.rows))
+}
+
 fn load_runs(files: &[PathBuf], label: &[String]) -> Result<Vec<(String, Vec<EpisodeRow>)>> {
     check_labels(label, files.len(), "file")?;
     let mut runs = Vec::new();
@@ -187,7 +198,7 @@ fn load_runs(files: &[PathBuf], label: &[String]) -> Result<Vec<(String, Vec<Epi
         if !f.is_file() {
             bail!("{}: no such file", f.display());
         }
-        runs.push(load_file(f, label.get(i).map(String::as_str))?);
+        runs.push(loaded(f, label.get(i).map(String::as_str))?);
     }
     Ok(runs)
 }
@@ -351,7 +362,7 @@ fn run(args: Args) -> Result<()> {
                 if !f.is_file() {
                     bail!("{}: no such file", f.display());
                 }
-                runs.push(load_file(f, None)?);
+                runs.push(loaded(f, None)?);
             }
             let c = zson_analysis::compare::compare(&runs[0].1, &runs[1].1, seed);
             if c.paired == 0 {

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
-use zson_record::mcap_reader::{ReadOptions, read_episodes};
+use zson_record::mcap_reader::{McapEpisodes, ReadOptions};
 use zson_record::table::{self, EpisodeRow};
 
 /// Errors of loading.
@@ -29,8 +29,20 @@ pub enum LoadError {
     Polars(#[from] PolarsError),
 }
 
+/// One file's episodes.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// The run label: the one given, else the file's folder or name.
+    pub run: String,
+    /// The episodes, in file order.
+    pub rows: Vec<EpisodeRow>,
+    /// For a recording cut short (its writer was killed): what cut it and where. Its complete
+    /// episodes are in `rows`.
+    pub cut: Option<String>,
+}
+
 /// The episodes of one file, with the run label: `label`, else the file's folder and name.
-pub fn load_file(path: &Path, label: Option<&str>) -> Result<(String, Vec<EpisodeRow>), LoadError> {
+pub fn load_file(path: &Path, label: Option<&str>) -> Result<Loaded, LoadError> {
     let run = label.map(str::to_string).unwrap_or_else(|| {
         let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("run");
         match path
@@ -42,17 +54,24 @@ pub fn load_file(path: &Path, label: Option<&str>) -> Result<(String, Vec<Episod
             _ => stem.to_string(),
         }
     });
+    let mut cut = None;
     let rows = match path.extension().and_then(|e| e.to_str()) {
         Some("parquet") => table::read_table(path)?,
-        Some("mcap") => read_episodes(path, ReadOptions::default())?
-            .iter()
-            .enumerate()
-            .map(|(i, e)| EpisodeRow::of(e, i as u64))
-            .collect(),
+        Some("mcap") => {
+            let mut eps = McapEpisodes::open(path, ReadOptions::default())?;
+            let mut rows = Vec::new();
+            while let Some(e) = eps.next_episode()? {
+                rows.push(EpisodeRow::of(&e, rows.len() as u64));
+            }
+            cut = eps
+                .truncated()
+                .then(|| eps.cut().unwrap_or_else(|| "no footer".into()));
+            rows
+        }
         Some("json") => crate::habitat::load_eval_metrics(path)?,
         _ => return Err(LoadError::Kind(path.to_path_buf())),
     };
-    Ok((run, rows))
+    Ok(Loaded { run, rows, cut })
 }
 
 /// All files as one table: zson-record's episode columns plus `run`.

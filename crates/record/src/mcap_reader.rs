@@ -20,6 +20,15 @@ use foxglove::messages as fg;
 use crate::mcap_writer::{EpisodeMessage, McapError, topics};
 use crate::schema::{EpisodeRecord, ImageData, StepRecord};
 
+/// The longest record read, 4 GiB as in Python's `mcap` reader. A writer killed inside a chunk
+/// leaves the chunk's placeholder length, `u64::MAX`, in the file; without a bound the mcap crate's
+/// length arithmetic overflows on it (a panic) instead of reporting a bad record.
+const RECORD_LIMIT: usize = 4 << 30;
+
+/// The most bytes read from the file at once, so that a torn or corrupt length that asks for more
+/// than the file holds grows the buffer only by what is really there.
+const READ_PIECE: usize = 1 << 20;
+
 /// One message as stored: its channel's topic, header and payload.
 #[derive(Debug, Clone)]
 pub struct RawMessage {
@@ -45,6 +54,9 @@ pub struct RawMessages {
     /// Bytes read from the file so far, and what cut the stream short (with where).
     read: u64,
     cut: Option<String>,
+    /// Records read whole so far (in chunk mode the channels are inside the chunks, so this and
+    /// not the channels seen tells a torn tail from a file that is bad from the start).
+    records: u64,
     footer: bool,
     done: bool,
     /// Chunk mode (see [`Unit`]).
@@ -86,7 +98,8 @@ impl RawMessages {
             reader: LinearReader::new_with_options(
                 LinearReaderOptions::default()
                     .with_skip_end_magic(true)
-                    .with_emit_chunks(chunks),
+                    .with_emit_chunks(chunks)
+                    .with_record_length_limit(RECORD_LIMIT),
             ),
             topics: BTreeMap::new(),
             wanted: None,
@@ -94,6 +107,7 @@ impl RawMessages {
             truncated: false,
             read: 0,
             cut: None,
+            records: 0,
             footer: false,
             done: false,
             chunks,
@@ -145,7 +159,7 @@ impl RawMessages {
                         "a bad record within the first {} bytes: {e}",
                         self.read
                     ));
-                    if self.topics.is_empty() {
+                    if self.records == 0 {
                         return Err(McapError::Mcap {
                             path: self.path.clone(),
                             source: e,
@@ -157,7 +171,7 @@ impl RawMessages {
             };
             match event {
                 LinearReadEvent::ReadRequest(n) => {
-                    let buf = self.reader.insert(n);
+                    let buf = self.reader.insert(n.min(READ_PIECE));
                     let got = self.file.read(buf).map_err(|source| McapError::Io {
                         path: self.path.clone(),
                         source,
@@ -176,6 +190,7 @@ impl RawMessages {
                     }
                 }
                 LinearReadEvent::Record { data, opcode } => {
+                    self.records += 1;
                     // Messages on unwanted channels are skipped unparsed and uncopied (a
                     // message record starts with its channel id, u16 little-endian).
                     if opcode == ::mcap::records::op::MESSAGE
@@ -919,6 +934,67 @@ mod tests {
         let mut whole = McapEpisodes::open(&path, ReadOptions::default()).unwrap();
         while whole.next_episode().unwrap().is_some() {}
         assert_eq!(whole.cut(), None);
+    }
+
+    #[test]
+    fn a_writer_killed_inside_a_chunk_leaves_every_complete_episode_readable() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 4)).collect();
+        let mut w = McapWriter::create(&path).unwrap();
+        w.write(&eps[0]).unwrap();
+        w.write(&eps[1]).unwrap();
+        let prefix = std::fs::metadata(&path).unwrap().len() as usize;
+        w.write(&eps[2]).unwrap();
+        w.finish().unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        // The third episode's chunk begins where the second episode's flush ended. While a chunk
+        // is being written its header holds the placeholders the mcap writer puts there (and
+        // overwrites when the chunk ends): length, sizes and CRC all ones, times zero.
+        assert_eq!(bytes[prefix], ::mcap::records::op::CHUNK);
+        let len = u64::from_le_bytes(bytes[prefix + 1..prefix + 9].try_into().unwrap()) as usize;
+        let end = prefix + 9 + len;
+        let h = prefix + 9;
+        let compression = u32::from_le_bytes(bytes[h + 28..h + 32].try_into().unwrap()) as usize;
+        bytes[prefix + 1..h].fill(0xff);
+        bytes[h..h + 16].fill(0);
+        bytes[h + 16..h + 28].fill(0xff);
+        bytes[h + 32 + compression..h + 40 + compression].fill(0xff);
+        // A kill can fall between any two writes: every cut in the header, a spread over the data.
+        let cuts: Vec<usize> = (prefix + 1..h + 48 + compression)
+            .chain((0..=40).map(|k| h + 48 + compression + k * (end - h - 48 - compression) / 40))
+            .collect();
+        let torn = dir.path().join("torn.mcap");
+        for cut in cuts {
+            std::fs::write(&torn, &bytes[..cut]).unwrap();
+            let mut r = McapEpisodes::open(
+                &torn,
+                ReadOptions {
+                    images: cut % 2 == 0,
+                },
+            )
+            .unwrap();
+            let got: Vec<_> = r.by_ref().collect::<Result<_, _>>().unwrap();
+            assert_eq!(
+                got.len(),
+                2,
+                "cut at {cut} inside the chunk at {prefix}..{end}"
+            );
+            assert_eq!(got[1].outcome, eps[1].outcome);
+            assert!(r.truncated(), "cut at {cut}");
+            assert!(r.cut().is_some(), "cut at {cut}: the report says where");
+            // Message by message (chunks decompressed by the mcap crate) it stops there too.
+            let mut m = RawMessages::open(&torn).unwrap();
+            let mut ends = 0;
+            while let Some(msg) = m.next_message().unwrap() {
+                if msg.topic == topics::EPISODE {
+                    let e: EpisodeMessage = serde_json::from_slice(&msg.data).unwrap();
+                    ends += usize::from(matches!(e, EpisodeMessage::End(_)));
+                }
+            }
+            assert_eq!(ends, 2, "cut at {cut}");
+            assert!(m.truncated(), "cut at {cut}");
+        }
     }
 
     #[test]
