@@ -995,6 +995,13 @@ mod tests {
             assert_eq!(ends, 2, "cut at {cut}");
             assert!(m.truncated(), "cut at {cut}");
         }
+        // What `--resume` does with it: copy the complete episodes, write the rest.
+        let copy = dir.path().join("copy.mcap");
+        let mut w = McapWriter::create(&copy).unwrap();
+        assert_eq!(copy_episodes(&torn, &mut w, 3).unwrap().len(), 2);
+        w.write(&eps[2]).unwrap();
+        w.finish().unwrap();
+        assert_eq!(std::fs::read(&copy).unwrap(), std::fs::read(&path).unwrap());
     }
 
     #[test]
