@@ -344,6 +344,16 @@ fn shards_partition_the_run() {
     assert_eq!(got, want);
 }
 
+/// How many episodes `read_mcap.py` read to their end.
+fn complete_episodes(py: &Value) -> usize {
+    py["episode"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "end")
+        .count()
+}
+
 #[test]
 fn a_killed_run_keeps_its_episodes_and_resume_finishes_it_exactly() {
     let dir = tempfile::tempdir().unwrap();
@@ -388,13 +398,7 @@ fn a_killed_run_keeps_its_episodes_and_resume_finishes_it_exactly() {
     for (e, r) in mcap.iter().zip(&rows) {
         assert_eq!(e.outcome, r.outcome);
     }
-    let py = python("read_mcap.py", &[part.mcap.to_str().unwrap()]);
-    let ends = py["episode"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|e| e["event"] == "end")
-        .count();
+    let ends = complete_episodes(&python("read_mcap.py", &[part.mcap.to_str().unwrap()]));
     assert!(ends >= n, "python read {ends} complete episodes of {n}");
     let last = &rows[n - 1];
     let id = format!("{}/{}", last.scene_id, last.episode_id);
@@ -452,12 +456,7 @@ fn a_file_cut_inside_the_chunk_being_written_reads_back_in_rust_python_and_analy
     }
     let py = python("read_mcap.py", &[torn.to_str().unwrap()]);
     assert_eq!(py["torn"], true, "{}", py["error"]);
-    let ends = py["episode"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|e| e["event"] == "end")
-        .count();
+    let ends = complete_episodes(&py);
     assert_eq!(ends, n, "python read {ends} complete episodes of {n}");
     let o = Command::new(ANALYZE)
         .args(["summary", torn.to_str().unwrap(), "--format", "json"])

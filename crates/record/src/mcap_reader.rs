@@ -891,19 +891,25 @@ mod tests {
         assert_eq!(plain[0].steps.len(), 6);
     }
 
-    #[test]
-    fn a_torn_file_gives_back_every_complete_episode() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("a.mcap");
+    /// Three episodes written to `dir/a.mcap`, with the file's length after the second and after
+    /// the third (each episode is flushed when written: what a kill between episodes leaves).
+    fn three_episodes(dir: &Path) -> (PathBuf, Vec<EpisodeRecord>, usize, usize) {
+        let path = dir.join("a.mcap");
         let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 4)).collect();
         let mut w = McapWriter::create(&path).unwrap();
         w.write(&eps[0]).unwrap();
         w.write(&eps[1]).unwrap();
-        // Each episode is flushed to the file when written: this is what a kill now leaves.
         let prefix = std::fs::metadata(&path).unwrap().len() as usize;
         w.write(&eps[2]).unwrap();
         let third = std::fs::metadata(&path).unwrap().len() as usize;
         w.finish().unwrap();
+        (path, eps, prefix, third)
+    }
+
+    #[test]
+    fn a_torn_file_gives_back_every_complete_episode() {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, eps, prefix, third) = three_episodes(dir.path());
         let bytes = std::fs::read(&path).unwrap();
         for (cut, want) in [
             (prefix, 2),
@@ -939,14 +945,7 @@ mod tests {
     #[test]
     fn a_writer_killed_inside_a_chunk_leaves_every_complete_episode_readable() {
         let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("a.mcap");
-        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 4)).collect();
-        let mut w = McapWriter::create(&path).unwrap();
-        w.write(&eps[0]).unwrap();
-        w.write(&eps[1]).unwrap();
-        let prefix = std::fs::metadata(&path).unwrap().len() as usize;
-        w.write(&eps[2]).unwrap();
-        w.finish().unwrap();
+        let (path, eps, prefix, _) = three_episodes(dir.path());
         let mut bytes = std::fs::read(&path).unwrap();
         // The third episode's chunk begins where the second episode's flush ended. While a chunk
         // is being written its header holds the placeholders the mcap writer puts there (and
