@@ -41,8 +41,8 @@ pub fn for_each_episode(
         while let Some(ep) = eps.next_episode()? {
             f(i, ep)?;
         }
-        if eps.truncated() {
-            warn_cut(path, &eps.cut().unwrap_or_else(|| "no footer".into()));
+        if let Some(cut) = eps.cut_short() {
+            warn_cut(path, &cut);
         }
     }
     Ok(())

@@ -439,12 +439,7 @@ fn a_file_cut_inside_the_chunk_being_written_reads_back_in_rust_python_and_analy
         .max_by_key(|c| c.chunk_start_offset)
         .expect("chunks");
     let (at, len) = (last.chunk_start_offset as usize, last.chunk_length as usize);
-    let h = at + 9; // the chunk header, after the opcode and the record length
-    let compression = u32::from_le_bytes(bytes[h + 28..h + 32].try_into().unwrap()) as usize;
-    bytes[at + 1..h].fill(0xff);
-    bytes[h..h + 16].fill(0);
-    bytes[h + 16..h + 28].fill(0xff);
-    bytes[h + 32 + compression..h + 40 + compression].fill(0xff);
+    zson_record::fixture::unfinish_chunk(&mut bytes, at);
     let torn = dir.path().join("torn.mcap");
     std::fs::write(&torn, &bytes[..at + len / 2]).unwrap();
     let n = rows.len() - 1;

@@ -63,9 +63,7 @@ pub fn load_file(path: &Path, label: Option<&str>) -> Result<Loaded, LoadError> 
             while let Some(e) = eps.next_episode()? {
                 rows.push(EpisodeRow::of(&e, rows.len() as u64));
             }
-            cut = eps
-                .truncated()
-                .then(|| eps.cut().unwrap_or_else(|| "no footer".into()));
+            cut = eps.cut_short();
             rows
         }
         Some("json") => crate::habitat::load_eval_metrics(path)?,

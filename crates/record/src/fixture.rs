@@ -122,3 +122,19 @@ pub fn episode(scene: &str, n: u32, steps: u32) -> EpisodeRecord {
         },
     }
 }
+
+/// Writes over the finished chunk record at `at` of an MCAP file's bytes the placeholder header
+/// the mcap writer keeps there while the chunk is being written (`write_placeholder_header`:
+/// record length, sizes and CRC all ones, times zero), so that a cut inside the chunk is what a
+/// kill there leaves. Returns where the chunk's compressed data begins.
+pub fn unfinish_chunk(bytes: &mut [u8], at: usize) -> usize {
+    assert_eq!(bytes[at], ::mcap::records::op::CHUNK, "a chunk at {at}");
+    let h = at + 9; // the header, after the opcode and the record length
+    let compression = u32::from_le_bytes(bytes[h + 28..h + 32].try_into().expect("4 bytes"));
+    let data = h + 40 + compression as usize;
+    bytes[at + 1..h].fill(0xff);
+    bytes[h..h + 16].fill(0);
+    bytes[h + 16..h + 28].fill(0xff);
+    bytes[data - 8..data].fill(0xff);
+    data
+}

@@ -380,6 +380,13 @@ impl McapEpisodes {
         }
     }
 
+    /// After the last episode: for a file cut short, what cut it and where (`None` for a whole
+    /// file).
+    pub fn cut_short(&self) -> Option<String> {
+        self.truncated()
+            .then(|| self.cut().unwrap_or_else(|| "no footer".into()))
+    }
+
     /// The next complete episode, `None` when there are no more.
     pub fn next_episode(&mut self) -> Result<Option<EpisodeRecord>, McapError> {
         loop {
@@ -947,21 +954,13 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (path, eps, prefix, _) = three_episodes(dir.path());
         let mut bytes = std::fs::read(&path).unwrap();
-        // The third episode's chunk begins where the second episode's flush ended. While a chunk
-        // is being written its header holds the placeholders the mcap writer puts there (and
-        // overwrites when the chunk ends): length, sizes and CRC all ones, times zero.
-        assert_eq!(bytes[prefix], ::mcap::records::op::CHUNK);
+        // The third episode's chunk begins where the second episode's flush ended.
         let len = u64::from_le_bytes(bytes[prefix + 1..prefix + 9].try_into().unwrap()) as usize;
         let end = prefix + 9 + len;
-        let h = prefix + 9;
-        let compression = u32::from_le_bytes(bytes[h + 28..h + 32].try_into().unwrap()) as usize;
-        bytes[prefix + 1..h].fill(0xff);
-        bytes[h..h + 16].fill(0);
-        bytes[h + 16..h + 28].fill(0xff);
-        bytes[h + 32 + compression..h + 40 + compression].fill(0xff);
+        let data = fixture::unfinish_chunk(&mut bytes, prefix);
         // A kill can fall between any two writes: every cut in the header, a spread over the data.
-        let cuts: Vec<usize> = (prefix + 1..h + 48 + compression)
-            .chain((0..=40).map(|k| h + 48 + compression + k * (end - h - 48 - compression) / 40))
+        let cuts: Vec<usize> = (prefix + 1..data)
+            .chain((0..=40).map(|k| data + k * (end - data) / 40))
             .collect();
         let torn = dir.path().join("torn.mcap");
         for cut in cuts {
