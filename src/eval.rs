@@ -370,9 +370,7 @@ fn ensure_house<'h>(
         env.max_steps = opts.max_steps;
         let (boxes, map) = if images {
             let m = TopDownMap::new(geo, Some(env.nav()), &MapStyle::default());
-            let mut png = Vec::new();
-            m.image
-                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+            let png = m.png()?;
             (
                 scene_boxes(geo),
                 Some(ImageData::Png {

@@ -131,6 +131,13 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
                 .all(|s| matches!(s.rgb, Some(ImageData::Jpeg { .. })))
         );
         assert_eq!(e.steps.iter().all(|s| s.depth.is_some()), depth);
+        // Its house, logged once for the episodes in a row that share it.
+        assert!(
+            !e.start.boxes.is_empty(),
+            "episode {} has its house",
+            e.start.episode_id
+        );
+        assert!(matches!(e.start.map, Some(ImageData::Png { .. })));
         // The default goal encoder's embedding and every step's goal similarity.
         assert_eq!(e.start.goal_encoder.as_deref(), Some("concept"));
         assert_eq!(e.start.goal_embedding.as_ref().map(Vec::len), Some(1024));
@@ -151,6 +158,12 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
     assert_eq!(topics["/camera/rgb"]["count"], steps);
     assert_eq!(topics["/tf"]["schema"], "foxglove.FrameTransform");
     assert_eq!(topics["/scene"]["schema"], "foxglove.SceneUpdate");
+    let houses = 1 + eps
+        .windows(2)
+        .filter(|w| w[0].start.scene_id != w[1].start.scene_id)
+        .count();
+    assert_eq!(topics["/scene"]["count"], houses, "one /scene a house");
+    assert_eq!(topics["/map"]["count"], houses, "one /map a house");
     assert_eq!(topics["/camera/calibration"]["count"], episodes);
     if depth {
         assert_eq!(topics["/camera/depth"]["schema"], "foxglove.RawImage");
@@ -262,8 +275,10 @@ fn configuration_a_imagenav_with_depth_records_three_files_that_agree() {
         "A",
         "--agent",
         "random",
+        // 21 over the 20 val houses: two a house, so most houses are logged once for two
+        // episodes (check_files counts them).
         "--episodes",
-        "3",
+        "21",
         "--max-steps",
         "40",
         "--depth",
@@ -275,7 +290,7 @@ fn configuration_a_imagenav_with_depth_records_three_files_that_agree() {
             "the run does not say where {needle} is:\n{t}"
         );
     }
-    check_files(&run, 3, true);
+    check_files(&run, 21, true);
 }
 
 #[test]

@@ -4,6 +4,10 @@
 //! killed: every episode whose end message was written comes back, and [`McapEpisodes::truncated`]
 //! says whether the file ended before its footer. It relies on the topics and JSON messages only, so a file
 //! written by another producer in the same schema (for example Python's `mcap` package) reads too.
+//!
+//! A house's `/scene` and `/map` hold until the next ones: an episode without its own takes those
+//! last logged for its scene id (zson's writer logs them once for consecutive episodes of a
+//! house; a producer that logs them with every episode reads the same).
 
 use std::borrow::Cow;
 use std::cell::RefCell;
@@ -286,6 +290,29 @@ pub struct McapEpisodes {
     complete: usize,
     /// The topics read (see [`wanted_topics`]).
     wanted: Vec<&'static str>,
+    /// The house last logged, for the episodes after it in the same house.
+    house: House,
+}
+
+/// A house's boxes and map as last logged on `/scene` and `/map`.
+#[derive(Default)]
+struct House {
+    scene_id: String,
+    boxes: Vec<crate::schema::SceneBox>,
+    map: Option<ImageData>,
+}
+
+impl House {
+    /// The house of `scene_id`, forgetting another's.
+    fn of(&mut self, scene_id: &str) -> &mut Self {
+        if self.scene_id != scene_id {
+            *self = House {
+                scene_id: scene_id.to_string(),
+                ..House::default()
+            };
+        }
+        self
+    }
 }
 
 struct EpisodeRecordBuilder {
@@ -351,6 +378,7 @@ impl McapEpisodes {
             ahead: None,
             complete: 0,
             wanted,
+            house: House::default(),
         })
     }
 
@@ -464,8 +492,11 @@ impl McapEpisodes {
     fn assemble(&mut self, d: Decoded) -> Result<Option<EpisodeRecord>, McapError> {
         let (t, topic) = (d.time, d.topic);
         match d.body.map_err(|e| self.format(e))? {
-            Body::Episode(EpisodeMessage::Start(start)) => {
+            Body::Episode(EpisodeMessage::Start(mut start)) => {
                 self.pending.clear();
+                let house = self.house.of(&start.scene_id);
+                start.boxes = house.boxes.clone();
+                start.map = house.map.clone();
                 self.current = Some((
                     EpisodeRecordBuilder {
                         start: *start,
@@ -491,7 +522,10 @@ impl McapEpisodes {
             Body::Image(img) => {
                 if let Some((b, by_time)) = self.current.as_mut() {
                     match topic {
-                        topics::MAP => b.start.map = Some(img),
+                        topics::MAP => {
+                            self.house.of(&b.start.scene_id).map = Some(img.clone());
+                            b.start.map = Some(img);
+                        }
                         topics::GOAL_IMAGE => b.start.goal_image = Some(img),
                         _ => match by_time.get(&t) {
                             Some(&i) => attach(&mut b.steps[i], topic, img),
@@ -502,6 +536,7 @@ impl McapEpisodes {
             }
             Body::Scene(boxes) => {
                 if let Some((b, _)) = self.current.as_mut() {
+                    self.house.of(&b.start.scene_id).boxes = boxes.clone();
                     b.start.boxes = boxes;
                 }
             }
@@ -1018,6 +1053,80 @@ mod tests {
         w.write(&eps[2]).unwrap();
         w.finish().unwrap();
         assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&copy).unwrap());
+    }
+
+    /// Episode `n` in house `h` (`s/<h>`), whose boxes and map are the house's own.
+    fn in_house(h: u32, n: u32) -> EpisodeRecord {
+        let mut ep = fixture::episode(&format!("s/{h}"), n, 3);
+        ep.start.boxes[0].label = format!("sofa of house {h}");
+        ep.start.boxes[0].center[0] = h as f32;
+        if let Some(ImageData::Png { width, bytes, .. }) = ep.start.map.as_mut() {
+            let img = image::RgbImage::from_pixel(10 + h, 8, image::Rgb([200, 200, h as u8]));
+            bytes.clear();
+            img.write_to(&mut std::io::Cursor::new(bytes), image::ImageFormat::Png)
+                .unwrap();
+            *width = 10 + h;
+        }
+        ep
+    }
+
+    #[test]
+    fn a_house_is_logged_once_for_consecutive_episodes_and_every_episode_gets_it_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let houses = [0, 0, 1, 1, 1, 0];
+        let eps: Vec<_> = houses
+            .iter()
+            .enumerate()
+            .map(|(i, &h)| in_house(h, i as u32))
+            .collect();
+        let full = dir.path().join("full.mcap");
+        write(&full, &eps);
+        let mut raw = RawMessages::open(&full).unwrap();
+        let (mut scenes, mut maps) = (0, 0);
+        while let Some(m) = raw.next_message().unwrap() {
+            scenes += usize::from(m.topic == topics::SCENE);
+            maps += usize::from(m.topic == topics::MAP);
+        }
+        assert_eq!(
+            (scenes, maps),
+            (3, 3),
+            "one /scene and /map per change of house"
+        );
+        for options in [ReadOptions { images: true }, ReadOptions::default()] {
+            let back = read_episodes(&full, options).unwrap();
+            assert_eq!(back.len(), eps.len());
+            for (a, b) in eps.iter().zip(&back) {
+                assert_eq!(b.start.boxes.len(), 1);
+                assert_eq!(b.start.boxes[0].label, a.start.boxes[0].label);
+                assert_eq!(b.start.boxes[0].center, a.start.boxes[0].center);
+                let want_map = if options.images {
+                    a.start.map.as_ref()
+                } else {
+                    None
+                };
+                assert_eq!(
+                    b.start.map.as_ref(),
+                    want_map,
+                    "episode {}",
+                    a.start.episode_id
+                );
+            }
+        }
+        // --resume after any number of episodes: the copy knows the house it ended in.
+        let whole = std::fs::read(&full).unwrap();
+        for k in 1..eps.len() {
+            let copy = dir.path().join(format!("copy{k}.mcap"));
+            let mut w = McapWriter::create(&copy).unwrap();
+            assert_eq!(copy_episodes(&full, &mut w, k).unwrap().len(), k);
+            for e in &eps[k..] {
+                w.write(e).unwrap();
+            }
+            w.finish().unwrap();
+            assert!(
+                std::fs::read(&copy).unwrap() == whole,
+                "resumed after {k} episodes"
+            );
+        }
     }
 
     #[test]

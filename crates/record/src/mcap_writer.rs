@@ -5,6 +5,12 @@
 //! `k ×` [`STEP_NS`], and each episode starts [`EPISODE_GAP_NS`] after the previous one ended, so
 //! times grow from 0 across the run and the same run gives the same bytes. Each episode ends its
 //! chunk and flushes, so a killed run keeps every completed episode.
+//!
+//! The house (`/scene`, `/map`) is logged when it changes, at the start of the first of each run
+//! of consecutive episodes in one house: it is the same for all of them, and logged per episode it
+//! was most of a short episode's bytes. Foxglove keeps a scene entity until it is replaced and
+//! shows the latest image before the cursor, so every episode still shows its house; the reader
+//! ([`crate::mcap_reader`]) gives every episode its house's boxes and map.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -38,13 +44,16 @@ pub mod topics {
     pub const CALIBRATION: &str = "/camera/calibration";
     /// world → agent → camera (foxglove.FrameTransform).
     pub const TF: &str = "/tf";
-    /// Walls and objects as boxes with labels (foxglove.SceneUpdate), at each episode's start.
+    /// Walls and objects as boxes with labels (foxglove.SceneUpdate), when the house changes.
     pub const SCENE: &str = "/scene";
-    /// The top-down map (foxglove.CompressedImage), at each episode's start.
+    /// The top-down map (foxglove.CompressedImage), when the house changes.
     pub const MAP: &str = "/map";
     /// ImageNav goal image (foxglove.CompressedImage), at each episode's start.
     pub const GOAL_IMAGE: &str = "/goal/image";
 }
+
+/// The id of the scene entity every `/scene` message replaces (one house is shown at a time).
+pub const HOUSE_ENTITY: &str = "house";
 
 /// Frame ids used by the transforms and images.
 pub mod frames {
@@ -188,6 +197,8 @@ pub struct McapWriter {
     /// Log time of the next episode's start.
     clock: u64,
     sequence: u32,
+    /// The scene id of the house last logged on `/scene` and `/map`.
+    house: Option<String>,
 }
 
 /// Writer options that make the bytes depend only on the messages: one compression thread
@@ -251,6 +262,7 @@ impl McapWriter {
             channels,
             clock: 0,
             sequence: 0,
+            house: None,
         })
     }
 
@@ -347,9 +359,12 @@ impl McapWriter {
                 }),
             },
         )?;
-        self.put_proto(c.scene, t0, &scene_update(start, t0))?;
-        if let Some(img) = &start.map {
-            self.put_image(c.map, c.map, t0, img, frames::WORLD)?;
+        if self.house.as_deref() != Some(start.scene_id.as_str()) {
+            self.put_proto(c.scene, t0, &scene_update(start, t0))?;
+            if let Some(img) = &start.map {
+                self.put_image(c.map, c.map, t0, img, frames::WORLD)?;
+            }
+            self.house = Some(start.scene_id.clone());
         }
         if let Some(img) = &start.goal_image {
             self.put_image(c.goal_image, c.goal_image, t0, img, frames::CAMERA)?;
@@ -552,7 +567,7 @@ fn scene_update(start: &EpisodeStart, t: u64) -> fg::SceneUpdate {
         entities: vec![fg::SceneEntity {
             timestamp: Some(timestamp(t)),
             frame_id: frames::WORLD.into(),
-            id: format!("{}/{}", start.scene_id, start.episode_id),
+            id: HOUSE_ENTITY.into(),
             lifetime: None,
             frame_locked: false,
             metadata: Vec::new(),
@@ -565,7 +580,8 @@ fn scene_update(start: &EpisodeStart, t: u64) -> fg::SceneUpdate {
 
 /// Copies the first `n` complete episodes of an `.mcap` this writer made into `to` (for
 /// `--resume`), message for message and chunk for chunk, and returns their keys
-/// `(scene_id, episode_id)` in order.
+/// `(scene_id, episode_id)` in order. `to` then knows the last copied episode's house, as the
+/// writer of `from` did, so the episodes it writes next come out as they did there.
 pub fn copy_episodes(
     from: &Path,
     to: &mut McapWriter,
@@ -597,6 +613,7 @@ pub fn copy_episodes(
                 to.copy(&m.header, &m.data)?;
             }
             to.flush()?;
+            to.house = Some(key.0.clone());
             keys.push(key);
         }
     }

@@ -126,6 +126,11 @@ fn build(c: &mut Criterion) {
     g.bench_function("top_down_map_100m2", |b| {
         b.iter(|| black_box(TopDownMap::new(&geo, Some(&nav), &MapStyle::default())))
     });
+    // Its PNG (a palette, unfiltered rows): what the recordings carry.
+    let map = TopDownMap::new(&geo, Some(&nav), &MapStyle::default());
+    g.bench_function("top_down_map_png_100m2", |b| {
+        b.iter(|| black_box(map.png().expect("png")))
+    });
     g.finish();
 }
 

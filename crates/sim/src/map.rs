@@ -1,5 +1,7 @@
 //! Top-down maps of a house: rooms coloured by type, walls, objects labelled, the navigable area
-//! shaded, and optionally a trajectory. Written as PNG.
+//! shaded, and optionally a trajectory. Written as PNG: with a palette when the picture has at most
+//! 256 colours (a map drawn here has a few dozen), which makes it about a quarter of the size of an
+//! RGB PNG; recordings carry one per episode.
 
 use std::path::Path;
 
@@ -191,10 +193,85 @@ impl TopDownMap {
         }
     }
 
-    /// Saves as PNG.
-    pub fn save(&self, path: &Path) -> Result<(), image::ImageError> {
-        self.image.save_with_format(path, image::ImageFormat::Png)
+    /// Saves as PNG (see [`TopDownMap::png`]).
+    pub fn save(&self, path: &Path) -> Result<(), MapError> {
+        let bytes = self.png()?;
+        std::fs::write(path, bytes).map_err(|source| MapError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
     }
+
+    /// The picture as PNG file contents: indexed (a palette of the colours used, in order of
+    /// first use, so the same map gives the same bytes) when it has at most 256 colours, else RGB.
+    pub fn png(&self) -> Result<Vec<u8>, MapError> {
+        let (w, h) = self.image.dimensions();
+        let mut out = Vec::new();
+        let mut enc = png::Encoder::new(&mut out, w, h);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Balanced);
+        let data = match palette_indices(&self.image) {
+            Some((palette, indices)) => {
+                // Palette indices have no gradients for PNG's filters to take out: unfiltered
+                // rows deflate smaller and faster (a 557×407 map: 5.7 KB in 3.7 ms against
+                // 6.1 KB; `High` gives 5.0 KB but takes 8.4 ms, once per house a worker builds).
+                enc.set_color(png::ColorType::Indexed);
+                enc.set_palette(palette);
+                enc.set_filter(png::Filter::NoFilter);
+                indices
+            }
+            None => {
+                enc.set_color(png::ColorType::Rgb);
+                self.image.as_raw().clone()
+            }
+        };
+        enc.write_header()
+            .and_then(|mut w| w.write_image_data(&data))?;
+        Ok(out)
+    }
+}
+
+/// Why a map could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    /// PNG encoding failed.
+    #[error("encoding the map as PNG: {0}")]
+    Png(#[from] png::EncodingError),
+    /// The file could not be written.
+    #[error("{path}: {source}")]
+    Write {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+/// The image's colours (RGB triples, in order of first use) and each pixel's index among them;
+/// `None` beyond 256 colours.
+fn palette_indices(img: &RgbImage) -> Option<(Vec<u8>, Vec<u8>)> {
+    let mut seen: std::collections::HashMap<[u8; 3], u8> = std::collections::HashMap::new();
+    let mut palette = Vec::new();
+    let mut indices = Vec::with_capacity(img.as_raw().len() / 3);
+    // Maps are runs of one colour: most pixels repeat the one before and skip the lookup.
+    let mut last: Option<([u8; 3], u8)> = None;
+    for p in img.pixels() {
+        let i = match last {
+            Some((c, i)) if c == p.0 => i,
+            _ => match seen.get(&p.0) {
+                Some(&i) => i,
+                None => {
+                    let i = u8::try_from(seen.len()).ok()?;
+                    seen.insert(p.0, i);
+                    palette.extend_from_slice(&p.0);
+                    i
+                }
+            },
+        };
+        last = Some((p.0, i));
+        indices.push(i);
+    }
+    Some((palette, indices))
 }
 
 #[cfg(test)]
@@ -222,6 +299,30 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("map.png");
         m.save(&path).unwrap();
-        assert!(image::open(&path).is_ok());
+        // The indexed PNG decodes to the very pixels drawn.
+        let back = image::open(&path).unwrap().to_rgb8();
+        assert_eq!(back, m.image);
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            m.png().unwrap(),
+            "same map, same bytes"
+        );
+    }
+
+    #[test]
+    fn a_picture_of_more_than_256_colours_is_written_as_rgb() {
+        let image = RgbImage::from_fn(32, 16, |x, y| Rgb([x as u8 * 8, y as u8 * 16, 7]));
+        assert!(palette_indices(&image).is_none());
+        let m = TopDownMap {
+            image: image.clone(),
+            origin: Vec2::new(0.0, 0.0),
+            ppm: 1.0,
+        };
+        let back = image::load_from_memory(&m.png().unwrap()).unwrap();
+        assert_eq!(back.color(), image::ColorType::Rgb8);
+        assert_eq!(back.to_rgb8(), image);
+        let few = RgbImage::from_fn(32, 16, |x, _| Rgb([x as u8, 0, 0]));
+        let (palette, indices) = palette_indices(&few).unwrap();
+        assert_eq!((palette.len(), indices.len()), (32 * 3, 32 * 16));
     }
 }
