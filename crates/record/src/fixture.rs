@@ -20,6 +20,22 @@ pub fn jpeg(w: u32, h: u32, seed: u32) -> ImageData {
     }
 }
 
+/// A one-colour PNG map of `w`×`h`.
+pub fn map(w: u32, h: u32, rgb: [u8; 3]) -> ImageData {
+    let img = image::RgbImage::from_pixel(w, h, image::Rgb(rgb));
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .expect("encoding a test PNG");
+    ImageData::Png {
+        width: w,
+        height: h,
+        bytes,
+    }
+}
+
 /// Episode `n` of scene `scene` with `steps` actions, RGB and depth on every step.
 pub fn episode(scene: &str, n: u32, steps: u32) -> EpisodeRecord {
     let start = EpisodeStart {
@@ -55,17 +71,7 @@ pub fn episode(scene: &str, n: u32, steps: u32) -> EpisodeRecord {
             yaw: 0.3,
             color: [120, 60, 40],
         }],
-        map: Some({
-            let img = image::RgbImage::from_pixel(10, 8, image::Rgb([200, 200, 200]));
-            let mut png = Vec::new();
-            img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                .expect("encoding a test PNG");
-            ImageData::Png {
-                width: 10,
-                height: 8,
-                bytes: png,
-            }
-        }),
+        map: Some(map(10, 8, [200, 200, 200])),
         map_origin: [0.0, 0.0],
         map_pixels_per_metre: 20.0,
     };

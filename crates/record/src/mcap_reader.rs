@@ -1060,13 +1060,7 @@ mod tests {
         let mut ep = fixture::episode(&format!("s/{h}"), n, 3);
         ep.start.boxes[0].label = format!("sofa of house {h}");
         ep.start.boxes[0].center[0] = h as f32;
-        if let Some(ImageData::Png { width, bytes, .. }) = ep.start.map.as_mut() {
-            let img = image::RgbImage::from_pixel(10 + h, 8, image::Rgb([200, 200, h as u8]));
-            bytes.clear();
-            img.write_to(&mut std::io::Cursor::new(bytes), image::ImageFormat::Png)
-                .unwrap();
-            *width = 10 + h;
-        }
+        ep.start.map = Some(fixture::map(10 + h, 8, [200, 200, h as u8]));
         ep
     }
 

@@ -218,11 +218,11 @@ impl TopDownMap {
                 enc.set_color(png::ColorType::Indexed);
                 enc.set_palette(palette);
                 enc.set_filter(png::Filter::NoFilter);
-                indices
+                std::borrow::Cow::Owned(indices)
             }
             None => {
                 enc.set_color(png::ColorType::Rgb);
-                self.image.as_raw().clone()
+                std::borrow::Cow::Borrowed(self.image.as_raw().as_slice())
             }
         };
         enc.write_header()
