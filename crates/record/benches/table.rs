@@ -2,7 +2,7 @@
 //! row to a table of N rows (kept row groups copied, the open one encoded), against writing the
 //! N rows from scratch (every row encoded, as each rewrite did before row groups were kept).
 //!
-//! `cargo bench -p zson-record --profile dev --bench table`
+//! `cargo bench --workspace --profile dev --bench table`
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use zson_record::fixture;

@@ -113,9 +113,12 @@ impl EncodedStores {
         let mut open: Option<(StoreId, RrdManifestBuilder)> = None;
         for (m, chunk_batch) in messages {
             // LZ4, as the stream header's `PROTOBUF_COMPRESSED` declares.
-            let transport = m
-                .to_transport(Compression::LZ4)
-                .map_err(|e| e.to_string())?;
+            let transport = match (m, chunk_batch) {
+                (LogMsg::ArrowMsg(store, msg), Some(batch)) => chunk_transport(store, msg, batch)?,
+                _ => m
+                    .to_transport(Compression::LZ4)
+                    .map_err(|e| e.to_string())?,
+            };
             // The bytes rerun's encoder writes for the message (its header, then the message).
             let start = bytes.len() as u64;
             transport
@@ -153,6 +156,38 @@ impl EncodedStores {
     pub fn is_empty(&self) -> bool {
         self.bytes.is_empty()
     }
+}
+
+/// What `LogMsg::to_transport` makes of a chunk this writer built, LZ4-compressed, byte for
+/// byte: rerun's conversion parses the batch back into a chunk batch only to read whether it is
+/// static, which was an eighth of an episode's encoding.
+fn chunk_transport(
+    store: &StoreId,
+    msg: &rerun::external::re_log_types::ArrowMsg,
+    batch: &re_sorbet::ChunkBatch,
+) -> Result<re_protos::log_msg::v1alpha1::log_msg::Msg, String> {
+    use re_protos::common::v1alpha1 as common;
+    use re_protos::log_msg::v1alpha1 as proto;
+    let record: &rerun::external::arrow::array::RecordBatch = &msg.batch;
+    let mut ipc = Vec::new();
+    let mut w = rerun::external::arrow::ipc::writer::StreamWriter::try_new(
+        &mut ipc,
+        record.schema_ref().as_ref(),
+    )
+    .map_err(|e| e.to_string())?;
+    w.write(record)
+        .and_then(|()| w.finish())
+        .map_err(|e| e.to_string())?;
+    drop(w);
+    Ok(proto::log_msg::Msg::ArrowMsg(proto::ArrowMsg {
+        store_id: Some(store.clone().into()),
+        chunk_id: Some(msg.chunk_id.into()),
+        compression: common::Compression::Lz4 as i32,
+        uncompressed_size: ipc.len() as u64,
+        encoding: proto::Encoding::ArrowIpc as i32,
+        payload: lz4_flex::block::compress(&ipc).into(),
+        is_static: Some(batch.is_static()),
+    }))
 }
 
 /// A store's manifest, its columns in a fixed order (see [`canonical_columns`]).
@@ -1192,6 +1227,30 @@ mod tests {
             }
         }
         assert!(chunks > 4 * 15, "{chunks} chunks");
+    }
+
+    #[test]
+    fn chunks_encode_as_rerun_encodes_them() {
+        // Static and temporal chunks, images, depth, bar charts and text: every kind logged.
+        let mut ep = fixture::episode("s/0", 0, 70);
+        ep.start.goal_image = Some(fixture::jpeg(8, 6, 3));
+        let messages = episode_messages("zson_test", &ep, 0).unwrap();
+        let mut chunks = 0;
+        let mut statics = 0;
+        for (m, batch) in &messages {
+            let (LogMsg::ArrowMsg(store, msg), Some(batch)) = (m, batch) else {
+                continue;
+            };
+            let ours = chunk_transport(store, msg, batch).unwrap();
+            let theirs = m.to_transport(Compression::LZ4).unwrap();
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            ours.to_rrd_bytes(&mut a).unwrap();
+            theirs.to_rrd_bytes(&mut b).unwrap();
+            assert_eq!(a, b, "chunk of {}", batch.entity_path());
+            chunks += 1;
+            statics += usize::from(batch.is_static());
+        }
+        assert!(chunks > 20 && statics > 5 && statics < chunks);
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Simulator speed: rendering at configurations A and B, stepping without rendering, building a
 //! house with its navigable area and a distance field, and drawing its top-down map. Run with
-//! `cargo bench -p zson-sim --profile dev --bench sim` (the README lists the figures).
+//! `cargo bench --workspace --profile dev --bench sim` (the README lists the figures).
 
 use std::hint::black_box;
 use std::sync::Arc;

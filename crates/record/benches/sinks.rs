@@ -1,0 +1,54 @@
+//! One episode through each sink, shaped like the random agent's at configuration A (five
+//! steps of 128×128 JPEG, a 1,024-value goal embedding, a goal image, a house of 120 boxes and
+//! its 557×407 map): what recording costs an episode apart from the simulator. The `.rrd`
+//! encoding is what `zson-eval`'s workers do; the MCAP row writes to a file on the writer thread.
+//!
+//! `cargo bench --workspace --profile dev --bench sinks`
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use zson_record::fixture;
+use zson_record::mcap_writer::McapWriter;
+use zson_record::rrd::RrdWriter;
+use zson_record::schema::{EpisodeRecord, SceneBox};
+
+fn random_agent_episode(n: u32) -> EpisodeRecord {
+    let mut ep = fixture::episode("synth/val/0", n, 5);
+    ep.start.goal_embedding = Some((0..1024).map(|i| ((i * 37) % 101) as f32 / 101.0).collect());
+    ep.start.goal_image = Some(fixture::jpeg(128, 128, 7));
+    ep.start.map = Some(fixture::map(557, 407, [200, 200, 200]));
+    ep.start.boxes = (0..120)
+        .map(|i| SceneBox {
+            label: format!("object {i}"),
+            center: [i as f32 * 0.1, 0.4, 2.5],
+            half_size: [0.5, 0.4, 0.45],
+            yaw: 0.3,
+            color: [120, 60, 40],
+        })
+        .collect();
+    for (k, s) in ep.steps.iter_mut().enumerate() {
+        s.rgb = Some(fixture::jpeg(128, 128, k as u32));
+        s.depth = None;
+        s.goal_similarity = Some(0.2);
+        s.value = None;
+    }
+    ep
+}
+
+fn bench(c: &mut Criterion) {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let ep = random_agent_episode(0);
+    let mut g = c.benchmark_group("sinks_random_agent_episode");
+    let rrd = RrdWriter::create(&dir.path().join("bench.rrd"), "zson").expect("an .rrd");
+    let encoder = rrd.encoder();
+    g.bench_function("rrd_encode", |b| {
+        b.iter(|| encoder.episode(&ep, 1).expect("an encoded episode"))
+    });
+    let mut mcap = McapWriter::create(&dir.path().join("bench.mcap")).expect("an .mcap");
+    g.bench_function("mcap_write", |b| {
+        b.iter(|| mcap.write(&ep).expect("a written episode"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
