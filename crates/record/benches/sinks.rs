@@ -1,7 +1,9 @@
 //! One episode through each sink, shaped like the random agent's at configuration A (five
 //! steps of 128×128 JPEG, a 1,024-value goal embedding, a goal image, a house of 120 boxes and
 //! its 557×407 map): what recording costs an episode apart from the simulator. The `.rrd`
-//! encoding is what `zson-eval`'s workers do; the MCAP row writes to a file on the writer thread.
+//! encoding is what `zson-eval`'s workers do; the MCAP row writes to a file on the writer thread,
+//! and after its first write the house is the one already logged (so `/scene` and `/map` are not
+//! written again), as for 99 of every 100 episodes of a 2,000-episode val run.
 //!
 //! `cargo bench --workspace --profile dev --bench sinks`
 
@@ -11,8 +13,8 @@ use zson_record::mcap_writer::McapWriter;
 use zson_record::rrd::RrdWriter;
 use zson_record::schema::{EpisodeRecord, SceneBox};
 
-fn random_agent_episode(n: u32) -> EpisodeRecord {
-    let mut ep = fixture::episode("synth/val/0", n, 5);
+fn random_agent_episode() -> EpisodeRecord {
+    let mut ep = fixture::episode("synth/val/0", 0, 5);
     ep.start.goal_embedding = Some((0..1024).map(|i| ((i * 37) % 101) as f32 / 101.0).collect());
     ep.start.goal_image = Some(fixture::jpeg(128, 128, 7));
     ep.start.map = Some(fixture::map(557, 407, [200, 200, 200]));
@@ -36,7 +38,7 @@ fn random_agent_episode(n: u32) -> EpisodeRecord {
 
 fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("a temporary folder");
-    let ep = random_agent_episode(0);
+    let ep = random_agent_episode();
     let mut g = c.benchmark_group("sinks_random_agent_episode");
     let rrd = RrdWriter::create(&dir.path().join("bench.rrd"), "zson").expect("an .rrd");
     let encoder = rrd.encoder();
