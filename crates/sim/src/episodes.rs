@@ -250,16 +250,19 @@ enum GoalField<'a> {
 const STRAIGHT_LINE_SLACK: f32 = 1e-3;
 
 impl GoalField<'_> {
-    /// The geodesic distance from `start`, or infinity where it certainly exceeds `max`: a start
-    /// farther than `max` in a straight line is rejected without a sweep, which gives the same
-    /// episodes as measuring it (the geodesic is never shorter than the straight line).
+    /// The geodesic distance from `start`, or a value above `max` (possibly infinite) where it
+    /// exceeds `max`: a start farther than `max` in a straight line is rejected without a sweep,
+    /// which gives the same episodes as measuring it (the geodesic is never shorter than the
+    /// straight line).
     fn distance(&self, nav: &NavGrid, start: Vec2, max: f32) -> f32 {
         match self {
             GoalField::Shared(f) => f.distance(nav, start),
             GoalField::Point(g) if (start - *g).length() > max + STRAIGHT_LINE_SLACK => {
                 f32::INFINITY
             }
-            GoalField::Point(g) => DistanceField::new(nav, &[*g]).distance(nav, start),
+            // Nothing beyond `max` is swept: a start found farther is rejected as soon as the
+            // sweep passes `max` (a sixth of the settled cells of the val houses' ImageNav lists).
+            GoalField::Point(g) => DistanceField::new(nav, &[*g]).distance_within(nav, start, max),
         }
     }
 }
@@ -316,32 +319,43 @@ mod tests {
     }
 
     #[test]
-    fn the_straight_line_test_rejects_only_starts_the_sweep_rejects() {
-        let geo = scene(1);
-        let nav = NavGrid::new(&geo, 0.1, 1.5);
-        let cells: Vec<usize> = nav.cells_in(nav.main_component().unwrap()).collect();
-        let mut rng = Rng::new(11);
-        let (mut skipped, mut kept) = (0, 0);
-        for _ in 0..120 {
-            let goal = nav.cell_center(cells[rng.below(cells.len())]);
-            let start = nav.cell_center(cells[rng.below(cells.len())]);
-            let swept = DistanceField::new(&nav, &[goal]).distance(&nav, start);
-            // Bounds at which this house has starts on both sides of the straight-line test.
-            for max in [3.0, 6.0] {
-                let got = GoalField::Point(goal).distance(&nav, start, max);
-                if got.is_infinite() {
-                    skipped += 1;
-                    assert!(
-                        swept > max,
-                        "{start:?} is {swept} m from {goal:?}, within {max}"
-                    );
-                } else {
-                    kept += 1;
-                    assert_eq!(got.to_bits(), swept.to_bits());
+    fn the_bounds_reject_only_starts_the_whole_sweep_rejects() {
+        let (mut straight, mut swept_past, mut kept) = (0, 0, 0);
+        for (house, radius, height) in [(1, 0.1, 1.5), (3, 0.18, 0.88), (5, 0.18, 0.88)] {
+            let geo = scene(house);
+            let nav = NavGrid::new(&geo, radius, height);
+            let cells: Vec<usize> = nav.cells_in(nav.main_component().unwrap()).collect();
+            let mut rng = Rng::new(11);
+            for _ in 0..150 {
+                let goal = nav.cell_center(cells[rng.below(cells.len())]);
+                let start = nav.cell_center(cells[rng.below(cells.len())]);
+                let whole = DistanceField::new(&nav, &[goal]);
+                whole.complete(&nav);
+                let want = whole.distance(&nav, start);
+                // Bounds at which these houses have starts on every side of both tests.
+                for max in [3.0, 6.0, 10.0] {
+                    let got = GoalField::Point(goal).distance(&nav, start, max);
+                    if got > max {
+                        assert!(
+                            want > max,
+                            "{start:?} is {want} m from {goal:?}, within {max}"
+                        );
+                        if got.is_infinite() && (start - goal).length() > max {
+                            straight += 1;
+                        } else {
+                            swept_past += 1;
+                        }
+                    } else {
+                        kept += 1;
+                        assert_eq!(got.to_bits(), want.to_bits(), "{start:?} to {goal:?}");
+                    }
                 }
             }
         }
-        assert!(skipped > 20 && kept > 20, "{skipped} skipped, {kept} kept");
+        assert!(
+            straight > 20 && swept_past > 20 && kept > 20,
+            "{straight} rejected in a straight line, {swept_past} by the sweep, {kept} kept"
+        );
     }
 
     #[test]

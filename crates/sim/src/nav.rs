@@ -34,6 +34,9 @@ pub struct NavGrid {
     /// True when no cell on the grid's edge is free: a cell walk from a cell inside then meets a
     /// blocked cell before it could leave the grid (see [`Self::line_of_sight`]).
     edge_blocked: bool,
+    /// Blocked cells in columns `0..x`, rows `0..z`, at `z * (w + 1) + x`: a summed-area table,
+    /// so that a rectangle of cells is known free from four reads (see [`Self::line_of_sight`]).
+    blocked_before: Vec<u32>,
     component: Vec<u32>,
     component_sizes: Vec<u32>,
 }
@@ -75,6 +78,7 @@ impl NavGrid {
             }
         }
         let edge_blocked = edge_blocked(&free, w, h);
+        let blocked_before = blocked_before(&free, w, h);
         let mut grid = Self {
             radius,
             height,
@@ -83,6 +87,7 @@ impl NavGrid {
             h,
             free,
             edge_blocked,
+            blocked_before,
             component: Vec::new(),
             component_sizes: Vec::new(),
         };
@@ -263,13 +268,60 @@ impl NavGrid {
         x >= 0 && z >= 0 && (x as usize) < self.w && (z as usize) < self.h
     }
 
+    /// True when the cells of columns `x0..=x1`, rows `z0..=z1` (inside the grid) are all free.
+    #[inline]
+    fn rect_free(&self, x0: usize, x1: usize, z0: usize, z1: usize) -> bool {
+        let s = &self.blocked_before;
+        let row = self.w + 1;
+        let (top, bottom) = (z0 * row, (z1 + 1) * row);
+        s[bottom + x1 + 1] + s[top + x0] == s[bottom + x0] + s[top + x1 + 1]
+    }
+
     /// True when the straight segment `a`–`b` crosses only navigable cells (exact cell walk).
     pub fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
         let inv = 1.0 / NAV_RES;
         let ga = (a - self.origin) * inv;
         let gb = (b - self.origin) * inv;
-        let (mut x, mut z) = (floor_isize(ga.x), floor_isize(ga.y));
+        let (x, z) = (floor_isize(ga.x), floor_isize(ga.y));
         let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
+        let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
+        if self.inside(x, z)
+            && self.inside(xe, ze)
+            && n <= BOX_WALK_MAX
+            && ga.x.is_finite()
+            && ga.y.is_finite()
+        {
+            // The walk moves from the first cell to the last one, a column or a row a step, so it
+            // stays in the box they span, unless rounding carries it past the last column or row.
+            // That takes an end within the walk's rounding of a cell corner: its times' error is
+            // under 1.2e-7 a step, 3.7e-5 in all, while an end BOX_END_MARGIN clear of its cell's
+            // sides puts the times it compares there at least 2 * 0.02 / 300 = 1.3e-4 apart. So
+            // when the box is free and the end clear, the walk would see only free cells (tested
+            // against a walk checking every cell). A third of a sweep's walks end here: 14% off a
+            // whole field.
+            let margin = |v: f32| {
+                let f = v - floor_isize(v) as f32;
+                f.min(1.0 - f) >= BOX_END_MARGIN
+            };
+            let (x0, x1) = (x.min(xe) as usize, x.max(xe) as usize);
+            let (z0, z1) = (z.min(ze) as usize, z.max(ze) as usize);
+            if margin(gb.x) && margin(gb.y) && self.rect_free(x0, x1, z0, z1) {
+                return true;
+            }
+        }
+        self.walk(ga, gb, (x, z), (xe, ze), n)
+    }
+
+    /// The cell walk of [`Self::line_of_sight`] from grid point `ga` (in cell `(x, z)`) to `gb`
+    /// (in cell `(xe, ze)`), `n` steps.
+    fn walk(
+        &self,
+        ga: Vec2,
+        gb: Vec2,
+        (mut x, mut z): (isize, isize),
+        (xe, ze): (isize, isize),
+        n: usize,
+    ) -> bool {
         let d = gb - ga;
         let sx: isize = if d.x > 0.0 { 1 } else { -1 };
         let sz: isize = if d.y > 0.0 { 1 } else { -1 };
@@ -297,14 +349,12 @@ impl NavGrid {
         } else {
             f32::INFINITY
         };
-        let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
-        // With a blocked edge only the first cell can be outside: each step moves one cell, and
-        // a walk stops at the first blocked one, before it could step off the grid. (This is
-        // the sweep's inner loop, a third of a recorded run's time.)
-        let check_every_cell = !self.edge_blocked;
         if !self.inside(x, z) {
             return false;
         }
+        // With a blocked edge only the first cell can be outside: each step moves one cell, and
+        // a walk stops at the first blocked one, before it could step off the grid.
+        let check_every_cell = !self.edge_blocked;
         for _ in 0..=n {
             if (check_every_cell && !self.inside(x, z))
                 || !self.free[z as usize * self.w + x as usize]
@@ -324,6 +374,26 @@ impl NavGrid {
         }
         true
     }
+}
+
+/// The longest walk (in steps) that [`NavGrid::line_of_sight`] may answer from its box.
+const BOX_WALK_MAX: usize = 300;
+
+/// How far (in cells) a segment's end must be from its cell's sides for the box answer.
+const BOX_END_MARGIN: f32 = 0.02;
+
+/// The summed-area table of the blocked cells of the `w`×`h` grid `free`.
+fn blocked_before(free: &[bool], w: usize, h: usize) -> Vec<u32> {
+    let row = w + 1;
+    let mut s = vec![0u32; row * (h + 1)];
+    for z in 0..h {
+        let mut run = 0;
+        for x in 0..w {
+            run += u32::from(!free[z * w + x]);
+            s[(z + 1) * row + x + 1] = s[z * row + x + 1] + run;
+        }
+    }
+    s
 }
 
 /// True when no cell on the edge of the `w`×`h` grid `free` is free.
@@ -468,6 +538,16 @@ impl DistanceField {
             .map_or(f32::INFINITY, |(d, _)| d)
     }
 
+    /// The geodesic distance from `p`, as [`Self::distance`] gives it, when that is at most
+    /// `max`; otherwise some value above `max`, possibly infinite. The sweep stops short of the
+    /// cells farther than `max` + [`BOUND_SLACK`], so a far point costs no more than a near one.
+    pub fn distance_within(&self, grid: &NavGrid, p: Vec2, max: f32) -> f32 {
+        let mut s = self.sweep.borrow_mut();
+        s.settle_around_within(grid, p, max + BOUND_SLACK);
+        s.best(grid, p, f32::INFINITY)
+            .map_or(f32::INFINITY, |(d, _)| d)
+    }
+
     /// The shortest path from `from` to the nearest goal: `from`, the obstacle corners it bends
     /// at, and the goal. Empty when the goal cannot be reached. Each point is the anchor the
     /// previous one sees; anchors' distances fall strictly, so the walk ends.
@@ -495,10 +575,21 @@ impl DistanceField {
     }
 }
 
+/// How far past a bound [`DistanceField::distance_within`] sweeps (metres). A point's distance
+/// exceeds that of the cells it is read from by at most their distance to it (under 0.18 m); the
+/// rest is for cells the sweep settles out of order, below cells already settled. (With 0.18 m
+/// alone, 10,800 queries in 12 val houses all gave the whole sweep's answers.)
+pub const BOUND_SLACK: f32 = 1.0;
+
 impl Sweep {
     /// Continues the sweep until every cell [`best`](Self::best) reads for `p` is settled (or
     /// can never be).
     fn settle_around(&mut self, grid: &NavGrid, p: Vec2) {
+        self.settle_around_within(grid, p, f32::INFINITY);
+    }
+
+    /// As [`Self::settle_around`], but stopping once the next cell is farther than `limit`.
+    fn settle_around_within(&mut self, grid: &NavGrid, p: Vec2, limit: f32) {
         if self.done {
             return;
         }
@@ -518,7 +609,9 @@ impl Sweep {
                     continue;
                 }
                 while !self.closed[i] {
-                    if !self.advance(grid) {
+                    if self.heap.peek().is_some_and(|top| top.0.distance() > limit)
+                        || !self.advance(grid)
+                    {
                         return;
                     }
                 }
@@ -875,24 +968,47 @@ mod tests {
         (nav, points)
     }
 
+    /// What [`NavGrid::line_of_sight`] must answer: the plain cell walk on `checked`, a grid
+    /// that checks every cell against its edges, without the box.
+    fn walk_every_cell(checked: &NavGrid, a: Vec2, b: Vec2) -> bool {
+        assert!(!checked.edge_blocked);
+        let ga = (a - checked.origin) * (1.0 / NAV_RES);
+        let gb = (b - checked.origin) * (1.0 / NAV_RES);
+        let (x, z) = (floor_isize(ga.x), floor_isize(ga.y));
+        let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
+        let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
+        checked.walk(ga, gb, (x, z), (xe, ze), n)
+    }
+
     #[test]
-    fn the_walk_that_trusts_a_blocked_edge_answers_as_the_checked_walk() {
+    fn line_of_sight_answers_as_the_walk_of_every_cell() {
         let (nav, points) = house();
         assert!(nav.edge_blocked, "a generated house's grid edge is blocked");
+        // The same grid without the blocked-edge shortcut.
         let mut checked = nav.clone();
         checked.edge_blocked = false;
         let (w, h) = nav.dims();
         let extent = Vec2::new(w as f32, h as f32) * NAV_RES;
+        let free: Vec<usize> = (0..w * h).filter(|&i| nav.free[i]).collect();
         let mut rng = crate::rng::Rng::new(11);
-        // Navigable points, any cell centre, points on cell boundaries (as ObjectNav's view
-        // points and the sweep's corner anchors are), and points anywhere, off the grid too.
+        // Navigable points, free and any cell centres (the sweep's walks join these), points on
+        // cell boundaries (as ObjectNav's view points are) and near cell corners (where the box
+        // answer must give way to the walk), and points anywhere, off the grid too.
         let pick = |rng: &mut crate::rng::Rng| -> Vec2 {
-            match rng.below(4) {
+            match rng.below(6) {
                 0 => points[rng.below(points.len())],
                 1 => nav.cell_center(nav.cell_at(rng.below(w), rng.below(h))),
-                2 => {
+                2 => nav.cell_center(free[rng.below(free.len())]),
+                3 => {
                     let (x, z) = (rng.below(w + 1) as f32, rng.below(h + 1) as f32);
                     nav.origin + Vec2::new(x, z) * NAV_RES
+                }
+                4 => {
+                    let c = nav.cell_center(free[rng.below(free.len())]);
+                    let off = |rng: &mut crate::rng::Rng| {
+                        [-0.5, 0.5][rng.below(2)] * NAV_RES + rng.range(-0.03, 0.03) * NAV_RES
+                    };
+                    c + Vec2::new(off(rng), off(rng))
                 }
                 _ => {
                     let x = rng.range(-1.0, extent.x + 1.0);
@@ -900,8 +1016,8 @@ mod tests {
                 }
             }
         };
-        let (mut seen, mut hidden) = (0, 0);
-        for _ in 0..20_000 {
+        let (mut seen, mut hidden, mut boxed) = (0, 0, 0);
+        for _ in 0..40_000 {
             let a = pick(&mut rng);
             // Exact diagonals pass through cell corners, where the walk's tie-break decides.
             let b = if rng.below(3) == 0 {
@@ -911,23 +1027,63 @@ mod tests {
             } else {
                 pick(&mut rng)
             };
-            let want = checked.line_of_sight(a, b);
+            let want = walk_every_cell(&checked, a, b);
             assert_eq!(nav.line_of_sight(a, b), want, "{a:?} to {b:?}");
+            assert_eq!(
+                checked.line_of_sight(a, b),
+                want,
+                "{a:?} to {b:?}, edges checked"
+            );
             if want {
                 seen += 1;
             } else {
                 hidden += 1;
             }
+            // Whether the box answered (its cells free, both ends on the grid).
+            let (ca, cb) = (nav.cell_of(a), nav.cell_of(b));
+            if let (Some(ca), Some(cb)) = (ca, cb) {
+                let (xa, za, xb, zb) = (ca % w, ca / w, cb % w, cb / w);
+                if nav.rect_free(xa.min(xb), xa.max(xb), za.min(zb), za.max(zb)) {
+                    boxed += 1;
+                }
+            }
         }
-        // Both answers occur often enough for the comparison to mean something.
+        // Every kind of answer occurs often enough for the comparison to mean something.
         assert!(
-            seen > 1_000 && hidden > 1_000,
-            "{seen} seen, {hidden} hidden"
+            seen > 2_000 && hidden > 2_000 && boxed > 2_000,
+            "{seen} seen, {hidden} hidden, {boxed} in free boxes"
         );
         // A free cell on the edge makes every cell of a walk checked.
         let mut open = nav.clone();
         open.free[w / 2] = true;
         assert!(!edge_blocked(&open.free, w, h));
+    }
+
+    #[test]
+    fn the_summed_area_table_counts_blocked_cells() {
+        let (nav, _) = house();
+        let (w, h) = nav.dims();
+        let mut rng = crate::rng::Rng::new(5);
+        let mut free_boxes = 0;
+        for _ in 0..2_000 {
+            let (xa, xb) = (rng.below(w), rng.below(w));
+            let (za, zb) = (rng.below(h), rng.below(h));
+            let (x0, x1, z0, z1) = (xa.min(xb), xa.max(xb), za.min(zb), za.max(zb));
+            // Small boxes too, so that some are free.
+            let (x1, z1) = if rng.below(2) == 0 {
+                (x1.min(x0 + 3), z1.min(z0 + 3))
+            } else {
+                (x1, z1)
+            };
+            let want = (z0..=z1).all(|z| (x0..=x1).all(|x| nav.free[z * w + x]));
+            assert_eq!(
+                nav.rect_free(x0, x1, z0, z1),
+                want,
+                "{x0}..={x1} x {z0}..={z1}"
+            );
+            free_boxes += usize::from(want);
+        }
+        assert!(free_boxes > 100, "{free_boxes} free boxes");
     }
 
     #[test]
