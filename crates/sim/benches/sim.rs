@@ -1,5 +1,6 @@
 //! Simulator speed: rendering at configurations A and B, stepping without rendering, building a
-//! house with its navigable area and a distance field, and drawing its top-down map. Run with
+//! house with its navigable area and a distance field, sampling its ImageNav episodes, and
+//! drawing its top-down map. Run with
 //! `cargo bench --workspace --profile dev --bench sim` (the README lists the figures).
 
 use std::hint::black_box;
@@ -8,7 +9,7 @@ use std::sync::Arc;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
-use zson_sim::episodes::objectnav_episodes;
+use zson_sim::episodes::{imagenav_episodes, objectnav_episodes};
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geometry::SceneGeometry;
 use zson_sim::map::{MapStyle, TopDownMap};
@@ -122,6 +123,11 @@ fn build(c: &mut Criterion) {
             field.complete(&nav);
             black_box(field)
         })
+    });
+    // What building an episode list does in each house: ImageNav starts 1.5–10 m from their
+    // goals, each attempt sweeping its goal's field out to its start (or past the bound).
+    g.bench_function("imagenav_episodes_20_100m2", |b| {
+        b.iter(|| black_box(imagenav_episodes(&geo, &nav, 20, 0, 1.5, 10.0)))
     });
     g.bench_function("top_down_map_100m2", |b| {
         b.iter(|| black_box(TopDownMap::new(&geo, Some(&nav), &MapStyle::default())))
