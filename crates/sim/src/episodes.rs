@@ -260,8 +260,8 @@ impl GoalField<'_> {
             GoalField::Point(g) if (start - *g).length() > max + STRAIGHT_LINE_SLACK => {
                 f32::INFINITY
             }
-            // Nothing beyond `max` is swept: a start found farther is rejected as soon as the
-            // sweep passes `max` (a sixth of the settled cells of the val houses' ImageNav lists).
+            // The sweep stops a metre past `max` (`BOUND_SLACK`): a farther start had been swept
+            // out to wherever it lay, often across the house.
             GoalField::Point(g) => DistanceField::new(nav, &[*g]).distance_within(nav, start, max),
         }
     }

@@ -285,31 +285,43 @@ impl NavGrid {
         let (x, z) = (floor_isize(ga.x), floor_isize(ga.y));
         let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
         let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
-        if self.inside(x, z)
-            && self.inside(xe, ze)
-            && n <= BOX_WALK_MAX
-            && ga.x.is_finite()
-            && ga.y.is_finite()
-        {
-            // The walk moves from the first cell to the last one, a column or a row a step, so it
-            // stays in the box they span, unless rounding carries it past the last column or row.
-            // That takes an end within the walk's rounding of a cell corner: its times' error is
-            // under 1.2e-7 a step, 3.7e-5 in all, while an end BOX_END_MARGIN clear of its cell's
-            // sides puts the times it compares there at least 2 * 0.02 / 300 = 1.3e-4 apart. So
-            // when the box is free and the end clear, the walk would see only free cells (tested
-            // against a walk checking every cell). A third of a sweep's walks end here: 14% off a
-            // whole field.
-            let margin = |v: f32| {
-                let f = v - floor_isize(v) as f32;
-                f.min(1.0 - f) >= BOX_END_MARGIN
-            };
-            let (x0, x1) = (x.min(xe) as usize, x.max(xe) as usize);
-            let (z0, z1) = (z.min(ze) as usize, z.max(ze) as usize);
-            if margin(gb.x) && margin(gb.y) && self.rect_free(x0, x1, z0, z1) {
-                return true;
-            }
+        if self.box_sees(ga, gb, (x, z), (xe, ze), n) {
+            return true;
         }
         self.walk(ga, gb, (x, z), (xe, ze), n)
+    }
+
+    /// True when the box of cells spanned by the first cell `(x, z)` and the last `(xe, ze)` of
+    /// the walk from grid point `ga` to `gb` (`n` steps) is all free and the walk cannot leave
+    /// it, so that [`Self::walk`] would answer "seen".
+    ///
+    /// The walk moves from the first cell to the last one, a column or a row a step, so it stays
+    /// in the box they span, unless rounding carries it past the last column or row. That takes
+    /// an end within the walk's rounding of a cell corner: its times' error is under 1.2e-7 a
+    /// step, 3.7e-5 in all, while an end BOX_END_MARGIN clear of its cell's sides puts the times
+    /// it compares there at least 2 * 0.02 / 300 = 1.3e-4 apart. (Tested against a walk checking
+    /// every cell.) A third of a sweep's walks end here: 14% off a whole field.
+    #[inline(always)]
+    fn box_sees(
+        &self,
+        ga: Vec2,
+        gb: Vec2,
+        (x, z): (isize, isize),
+        (xe, ze): (isize, isize),
+        n: usize,
+    ) -> bool {
+        // (An end that is NaN or infinite fails the margin test below.)
+        let start_finite = ga.x.is_finite() && ga.y.is_finite();
+        if !(start_finite && self.inside(x, z) && self.inside(xe, ze) && n <= BOX_WALK_MAX) {
+            return false;
+        }
+        let margin = |v: f32| {
+            let f = v - floor_isize(v) as f32;
+            f.min(1.0 - f) >= BOX_END_MARGIN
+        };
+        let (x0, x1) = (x.min(xe) as usize, x.max(xe) as usize);
+        let (z0, z1) = (z.min(ze) as usize, z.max(ze) as usize);
+        margin(gb.x) && margin(gb.y) && self.rect_free(x0, x1, z0, z1)
     }
 
     /// The cell walk of [`Self::line_of_sight`] from grid point `ga` (in cell `(x, z)`) to `gb`
@@ -538,9 +550,13 @@ impl DistanceField {
             .map_or(f32::INFINITY, |(d, _)| d)
     }
 
-    /// The geodesic distance from `p`, as [`Self::distance`] gives it, when that is at most
-    /// `max`; otherwise some value above `max`, possibly infinite. The sweep stops short of the
-    /// cells farther than `max` + [`BOUND_SLACK`], so a far point costs no more than a near one.
+    /// The geodesic distance from `p` when it is at most `max`, otherwise some value above `max`
+    /// (possibly infinite); the sweep stops short of the cells farther than `max` +
+    /// [`BOUND_SLACK`], so a far point costs no more than a near one. Never below what
+    /// [`Self::distance`] gives (it reads a subset of the same settled cells); equal to it, bit
+    /// for bit, when that is at most `max` and the sweep settled no cell more than the slack
+    /// below cells already settled, which is not proven (see [`BOUND_SLACK`]) but held on every
+    /// query tested. Later queries of the field answer as on a fresh one.
     pub fn distance_within(&self, grid: &NavGrid, p: Vec2, max: f32) -> f32 {
         let mut s = self.sweep.borrow_mut();
         s.settle_around_within(grid, p, max + BOUND_SLACK);
@@ -575,10 +591,13 @@ impl DistanceField {
     }
 }
 
-/// How far past a bound [`DistanceField::distance_within`] sweeps (metres). A point's distance
-/// exceeds that of the cells it is read from by at most their distance to it (under 0.18 m); the
-/// rest is for cells the sweep settles out of order, below cells already settled. (With 0.18 m
-/// alone, 10,800 queries in 12 val houses all gave the whole sweep's answers.)
+/// How far past a bound [`DistanceField::distance_within`] sweeps (metres). The cell a point's
+/// distance comes from lies within 0.18 m of it, so its own distance is at most the point's plus
+/// 0.18 m, and a sweep that settles cells in order of distance has settled it. The rest is for
+/// cells settled out of order: a cell whose line of sight is hidden takes a closed neighbour's
+/// view, diagonal ones included, and can settle well below the cells before it where two blocked
+/// cells pinch a diagonal. No such case is known to reach a metre; with 0.18 m alone, 10,800
+/// queries in 12 val houses all gave the whole sweep's answers.
 pub const BOUND_SLACK: f32 = 1.0;
 
 impl Sweep {
@@ -1039,20 +1058,41 @@ mod tests {
             } else {
                 hidden += 1;
             }
-            // Whether the box answered (its cells free, both ends on the grid).
-            let (ca, cb) = (nav.cell_of(a), nav.cell_of(b));
-            if let (Some(ca), Some(cb)) = (ca, cb) {
-                let (xa, za, xb, zb) = (ca % w, ca / w, cb % w, cb / w);
-                if nav.rect_free(xa.min(xb), xa.max(xb), za.min(zb), za.max(zb)) {
-                    boxed += 1;
-                }
-            }
+            // Whether the box answered.
+            let (ga, gb) = (
+                (a - nav.origin) * (1.0 / NAV_RES),
+                (b - nav.origin) * (1.0 / NAV_RES),
+            );
+            let (x, z) = (floor_isize(ga.x), floor_isize(ga.y));
+            let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
+            let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
+            boxed += usize::from(nav.box_sees(ga, gb, (x, z), (xe, ze), n));
         }
         // Every kind of answer occurs often enough for the comparison to mean something.
         assert!(
             seen > 2_000 && hidden > 2_000 && boxed > 2_000,
             "{seen} seen, {hidden} hidden, {boxed} in free boxes"
         );
+        // Long walks (100 to 300 steps, the box's longest) between free cell centres and grid
+        // corners nudged by a rounding-sized offset, as near a corner as an end gets, where the
+        // margin must leave the answer to the walk.
+        for _ in 0..5_000 {
+            let a = nav.cell_center(free[rng.below(free.len())]);
+            let k = (100 + rng.below(100)) as f32 * NAV_RES;
+            let (sx, sz) = ([-1.0, 1.0][rng.below(2)], [-1.0, 1.0][rng.below(2)]);
+            let corner = {
+                let c = a + Vec2::new(sx * k, sz * k * rng.range(0.3, 1.0)) - nav.origin;
+                let snap = |v: f32| (v / NAV_RES).round() * NAV_RES;
+                nav.origin + Vec2::new(snap(c.x), snap(c.y))
+            };
+            let nudge = NAV_RES * [0.0, 1e-4, -1e-4, 1e-3][rng.below(4)];
+            let b = corner + Vec2::new(nudge, -nudge);
+            assert_eq!(
+                nav.line_of_sight(a, b),
+                walk_every_cell(&checked, a, b),
+                "{a:?} to {b:?}"
+            );
+        }
         // A free cell on the edge makes every cell of a walk checked.
         let mut open = nav.clone();
         open.free[w / 2] = true;
@@ -1109,6 +1149,18 @@ mod tests {
             assert_eq!(
                 lazy.shortest_path(&nav, *p),
                 finished.shortest_path(&nav, *p)
+            );
+        }
+        // A field stopped at a bound answers later queries as a fresh one does.
+        let bounded = DistanceField::new(&nav, &[goal]);
+        let far = *order.last().expect("points");
+        let within = bounded.distance_within(&nav, far, 0.5);
+        assert!(within > 0.5 && finished.distance(&nav, far) > 0.5);
+        for p in order.iter().rev() {
+            assert_eq!(
+                bounded.distance(&nav, *p).to_bits(),
+                finished.distance(&nav, *p).to_bits(),
+                "{p:?} after a bounded query"
             );
         }
         let near = order[0];
