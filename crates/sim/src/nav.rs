@@ -279,16 +279,21 @@ impl NavGrid {
 
     /// True when the straight segment `a`–`b` crosses only navigable cells (exact cell walk).
     pub fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
+        let (ga, gb, first, last, n) = self.walk_ends(a, b);
+        self.box_sees(ga, gb, first, last, n) || self.walk(ga, gb, first, last, n)
+    }
+
+    /// The segment `a`–`b` in grid coordinates, its first and last cells, and the number of
+    /// steps of the cell walk between them.
+    #[inline(always)]
+    fn walk_ends(&self, a: Vec2, b: Vec2) -> (Vec2, Vec2, (isize, isize), (isize, isize), usize) {
         let inv = 1.0 / NAV_RES;
         let ga = (a - self.origin) * inv;
         let gb = (b - self.origin) * inv;
         let (x, z) = (floor_isize(ga.x), floor_isize(ga.y));
         let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
         let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
-        if self.box_sees(ga, gb, (x, z), (xe, ze), n) {
-            return true;
-        }
-        self.walk(ga, gb, (x, z), (xe, ze), n)
+        (ga, gb, (x, z), (xe, ze), n)
     }
 
     /// True when the box of cells spanned by the first cell `(x, z)` and the last `(xe, ze)` of
@@ -544,10 +549,8 @@ impl DistanceField {
 
     /// Geodesic distance from `p` to the nearest goal (infinite when unreachable or off the area).
     pub fn distance(&self, grid: &NavGrid, p: Vec2) -> f32 {
-        let mut s = self.sweep.borrow_mut();
-        s.settle_around(grid, p);
-        s.best(grid, p, f32::INFINITY)
-            .map_or(f32::INFINITY, |(d, _)| d)
+        // Without a bound the sweep runs as far as the point needs.
+        self.distance_within(grid, p, f32::INFINITY)
     }
 
     /// The geodesic distance from `p` when it is at most `max`, otherwise some value above `max`
@@ -991,12 +994,8 @@ mod tests {
     /// that checks every cell against its edges, without the box.
     fn walk_every_cell(checked: &NavGrid, a: Vec2, b: Vec2) -> bool {
         assert!(!checked.edge_blocked);
-        let ga = (a - checked.origin) * (1.0 / NAV_RES);
-        let gb = (b - checked.origin) * (1.0 / NAV_RES);
-        let (x, z) = (floor_isize(ga.x), floor_isize(ga.y));
-        let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
-        let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
-        checked.walk(ga, gb, (x, z), (xe, ze), n)
+        let (ga, gb, first, last, n) = checked.walk_ends(a, b);
+        checked.walk(ga, gb, first, last, n)
     }
 
     #[test]
@@ -1059,14 +1058,8 @@ mod tests {
                 hidden += 1;
             }
             // Whether the box answered.
-            let (ga, gb) = (
-                (a - nav.origin) * (1.0 / NAV_RES),
-                (b - nav.origin) * (1.0 / NAV_RES),
-            );
-            let (x, z) = (floor_isize(ga.x), floor_isize(ga.y));
-            let (xe, ze) = (floor_isize(gb.x), floor_isize(gb.y));
-            let n = (xe - x).unsigned_abs() + (ze - z).unsigned_abs();
-            boxed += usize::from(nav.box_sees(ga, gb, (x, z), (xe, ze), n));
+            let (ga, gb, first, last, n) = nav.walk_ends(a, b);
+            boxed += usize::from(nav.box_sees(ga, gb, first, last, n));
         }
         // Every kind of answer occurs often enough for the comparison to mean something.
         assert!(
