@@ -569,7 +569,7 @@ fn raw_rgb_is_recorded_as_raw_images_in_both_formats() {
     assert_eq!(img["bytes"], 128 * 128 * 3);
 }
 
-/// A table long enough to have kept row groups (LZ4-compressed, all but the last) reads back in
+/// A table long enough to have kept row groups (LZ4-compressed pages of 64 rows) reads back in
 /// Python's polars and pyarrow, which researchers read it with, as the rows written.
 #[test]
 fn a_table_of_several_row_groups_reads_back_in_python() {
@@ -615,10 +615,7 @@ fn a_table_of_several_row_groups_reads_back_in_python() {
     assert!(ok, "python could not read the table:\n{err}");
     let py: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
     assert_eq!(py["groups"], 3);
-    assert_eq!(
-        py["codecs"],
-        serde_json::json!(["LZ4", "LZ4", "UNCOMPRESSED"])
-    );
+    assert_eq!(py["codecs"], serde_json::json!(["LZ4", "LZ4", "LZ4"]));
     assert_eq!(py["arrow_rows"], n);
     assert_eq!(py["polars_rows"], n);
     let ids: Vec<String> = rows.iter().map(|r| r.episode_id.clone()).collect();

@@ -1,6 +1,7 @@
 //! Rewriting `episodes.parquet`, which a run does after every episode: the rewrite that adds a
-//! row to a table of N rows (kept row groups copied, the open one encoded), against writing the
-//! N rows from scratch (every row encoded, as each rewrite did before row groups were kept).
+//! row to a table of N rows (kept pages copied, the rows after them encoded), against writing the
+//! N rows from scratch (every row encoded, as each rewrite did before row groups were kept), and
+//! the 2,000 rewrites of a 2,000-episode run.
 //!
 //! `cargo bench --workspace --profile dev --bench table`
 
@@ -39,6 +40,17 @@ fn bench(c: &mut Criterion) {
             b.iter(|| write_table(&path, all).expect("a table"))
         });
     }
+    // What a run's table costs in all: 2,000 episodes, a rewrite after each.
+    let all = rows(2_000);
+    g.sample_size(10);
+    g.bench_function("a_run_of_2000_rows", |b| {
+        b.iter(|| {
+            let mut w = TableWriter::new(&path, Vec::new()).expect("a table");
+            for r in &all {
+                w.push(r.clone()).expect("a rewrite");
+            }
+        })
+    });
     g.finish();
 }
 

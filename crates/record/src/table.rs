@@ -3,9 +3,10 @@
 //!
 //! Parquet files cannot be appended to, so the table is rewritten (to a temporary file, then
 //! renamed) after every episode: a killed run leaves the table of every completed episode. Rows
-//! go in row groups of [`ROW_GROUP_ROWS`]; a full group is encoded and LZ4-compressed once and its
-//! pages kept, so a rewrite encodes at most one group's rows and writes the kept groups' few
-//! compressed bytes again.
+//! go in row groups of [`ROW_GROUP_ROWS`]. A full group is encoded and LZ4-compressed once, one
+//! page a column, and kept; so is every full page of [`PAGE_ROWS`] rows of the last, open group.
+//! A rewrite encodes the few rows after the last kept page and writes the kept pages' compressed
+//! bytes again.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -171,19 +172,26 @@ pub fn write_table(path: &Path, rows: &[EpisodeRow]) -> Result<(), TableError> {
     TableWriter::new(path, rows.to_vec())?.write()
 }
 
-/// Rows of each row group of the table. Full groups are encoded once and kept, so that a
-/// rewrite after every episode encodes at most this many rows, however long the run.
+/// Rows of each row group of the table.
 pub const ROW_GROUP_ROWS: usize = 1024;
 
-/// The encoded pages of one row group: a list for each column, in the table's column order.
+/// Rows of each kept page of the open row group, so that a rewrite after every episode encodes
+/// fewer than this many rows, however long the run. Encoding costs about 1.7 µs a row and
+/// writing a kept page about 1.5 µs whatever its size (40-odd columns each): when only full
+/// groups were kept, re-encoding the open group's 512 rows on average was most of a rewrite,
+/// and pages of 64 rows in every group made a 10,000-row rewrite three times slower.
+pub const PAGE_ROWS: usize = 128;
+
+/// The encoded pages of some rows: a list for each column, in the table's column order.
 type GroupPages = Vec<Vec<DataPage>>;
 
-/// The codec of kept row groups. Every rewrite writes them again, and their repetitive
-/// plain-encoded columns shrink about four times: compressing a group once costs less than
-/// writing its plain bytes on every rewrite (and freeing them with the previous file).
+/// The codec of every page. Every rewrite writes the kept pages again, and their repetitive
+/// plain-encoded columns shrink about four times: compressing a page once costs less than
+/// writing its plain bytes on every rewrite (and freeing them with the previous file). The last,
+/// unkept page uses it too, since a column chunk's pages share one codec.
 const KEPT_CODEC: CompressionOptions = CompressionOptions::Lz4Raw;
 
-/// A kept row group's page, compressed once; its bytes are shared, not copied, by every rewrite.
+/// A kept page, compressed once; its bytes are shared, not copied, by every rewrite.
 #[derive(Clone)]
 struct KeptPage {
     header: polars_parquet::parquet::page::DataPageHeader,
@@ -218,16 +226,24 @@ impl KeptPage {
     }
 }
 
-/// The table of a run being written: its rows, and the encoded pages of every full row group.
+/// The table of a run being written: its rows, and the encoded pages of its full groups and of
+/// the open group's full pages.
 ///
-/// The file's bytes depend only on the rows (groups of [`ROW_GROUP_ROWS`] and the rest), so a
-/// resumed run, which starts a writer with the rows it found, ends with the same file.
+/// The file's bytes depend only on the rows (groups of [`ROW_GROUP_ROWS`], one page a column,
+/// then the rest in pages of [`PAGE_ROWS`] and the rows after them), so a resumed run, which
+/// starts a writer with the rows it found, ends with the same file.
 pub struct TableWriter {
     path: PathBuf,
     rows: Vec<EpisodeRow>,
     /// Rows a row group ([`ROW_GROUP_ROWS`]; fewer in tests).
     group: usize,
+    /// Rows a page ([`PAGE_ROWS`]; fewer in tests).
+    page: usize,
+    /// The full row groups' pages: for each group, each column's.
     sealed: Vec<Vec<Vec<KeptPage>>>,
+    /// The open group's full pages, each column's, and the rows they hold.
+    open: Vec<Vec<KeptPage>>,
+    open_rows: usize,
     /// The table's arrow schema and its parquet form, the same for every rewrite.
     schema: ArrowSchema,
     parquet: SchemaDescriptor,
@@ -236,14 +252,15 @@ pub struct TableWriter {
 impl TableWriter {
     /// A writer of the table at `path` that holds `rows` already (nothing is written yet).
     pub fn new(path: &Path, rows: Vec<EpisodeRow>) -> Result<Self, TableError> {
-        Self::with_group_rows(path, rows, ROW_GROUP_ROWS)
+        Self::with_layout(path, rows, ROW_GROUP_ROWS, PAGE_ROWS)
     }
 
-    /// [`Self::new`] with row groups of `group` rows.
-    fn with_group_rows(
+    /// [`Self::new`] with row groups of `group` rows and pages of `page`.
+    fn with_layout(
         path: &Path,
         rows: Vec<EpisodeRow>,
         group: usize,
+        page: usize,
     ) -> Result<Self, TableError> {
         let pe = |source| TableError::Polars {
             path: path.to_path_buf(),
@@ -254,17 +271,19 @@ impl TableWriter {
             .schema()
             .to_arrow(CompatLevel::newest());
         let parquet = polars_parquet::write::to_parquet_schema(&schema).map_err(pe)?;
+        let columns = parquet.fields().len();
         let mut w = Self {
             path: path.to_path_buf(),
             rows,
             group: group.max(1),
+            page: page.max(1),
             sealed: Vec::new(),
+            open: vec![Vec::new(); columns],
+            open_rows: 0,
             schema,
             parquet,
         };
-        while w.rows.len() >= (w.sealed.len() + 1) * w.group {
-            w.seal()?;
-        }
+        w.keep()?;
         Ok(w)
     }
 
@@ -281,28 +300,44 @@ impl TableWriter {
     /// Adds a row and rewrites the file.
     pub fn push(&mut self, row: EpisodeRow) -> Result<(), TableError> {
         self.rows.push(row);
-        if self.rows.len() == (self.sealed.len() + 1) * self.group {
-            self.seal()?;
-        }
+        self.keep()?;
         self.write()
     }
 
-    /// Encodes the next full group of rows.
-    fn seal(&mut self) -> Result<(), TableError> {
-        let start = self.sealed.len() * self.group;
-        let kept = encode_group(&self.rows[start..start + self.group], &self.parquet)
-            .and_then(|group| {
-                group
-                    .iter()
-                    .map(|column| column.iter().map(KeptPage::compress).collect())
-                    .collect::<PolarsResult<Vec<Vec<KeptPage>>>>()
-            })
-            .map_err(|source| TableError::Polars {
-                path: self.path.clone(),
-                source,
-            })?;
-        self.sealed.push(kept);
-        Ok(())
+    /// The first row of the open group.
+    fn open_start(&self) -> usize {
+        self.sealed.len() * self.group
+    }
+
+    /// Encodes and keeps every full page of the open group not yet kept, and each group, whole,
+    /// once it is full.
+    fn keep(&mut self) -> Result<(), TableError> {
+        let path = self.path.clone();
+        let pe = |source| TableError::Polars {
+            path: path.clone(),
+            source,
+        };
+        loop {
+            let (start, end) = (self.open_start(), self.open_start() + self.group);
+            let from = start + self.open_rows;
+            let to = (from + self.page).min(end);
+            if self.rows.len() < to {
+                return Ok(());
+            }
+            if to == end {
+                // One page a column, since every rewrite writes each kept page again.
+                let group = encode_pages(&self.rows[start..end], &self.parquet).map_err(pe)?;
+                self.sealed.push(group);
+                self.open.iter_mut().for_each(Vec::clear);
+                self.open_rows = 0;
+            } else {
+                let pages = encode_pages(&self.rows[from..to], &self.parquet).map_err(pe)?;
+                for (kept, column) in self.open.iter_mut().zip(pages) {
+                    kept.extend(column);
+                }
+                self.open_rows += to - from;
+            }
+        }
     }
 
     /// Writes the file: a temporary file beside it, then a rename, so that a reader (or a run
@@ -318,11 +353,30 @@ impl TableWriter {
             path: tmp.clone(),
             source,
         };
-        let open = &self.rows[self.sealed.len() * self.group..];
+        let open = &self.rows[self.open_start()..];
         // An empty table has one empty row group, as polars writes it; a table that ends on a
         // full group has no empty one after it.
         let last = (!open.is_empty() || self.sealed.is_empty())
-            .then(|| encode_group(open, &self.parquet).map(|pages| (open.len(), pages)))
+            .then(|| {
+                let tail = &open[self.open_rows..];
+                // (An empty table's columns get polars' page for no rows.)
+                let pages = if tail.is_empty() && self.open_rows > 0 {
+                    vec![Vec::new(); self.open.len()]
+                } else {
+                    encode_pages(tail, &self.parquet)?
+                };
+                let columns = self
+                    .open
+                    .iter()
+                    .zip(pages)
+                    .map(|(kept, tail)| {
+                        let mut column = kept.clone();
+                        column.extend(tail);
+                        column
+                    })
+                    .collect();
+                PolarsResult::Ok((open.len(), columns))
+            })
             .transpose()
             .map_err(pe)?;
         let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
@@ -342,10 +396,10 @@ impl TableWriter {
     }
 }
 
-/// The write options of the table: plain encodings, min/max statistics, no compression. The
-/// table is rewritten after every episode, and polars' own writer tries a dictionary for every
-/// column first (a cardinality sketch each), which cost more than writing the few hundred bytes
-/// a row.
+/// The write options of the table's pages: plain encodings, min/max statistics, no compression
+/// (each page is compressed apart, [`KEPT_CODEC`]). The table is rewritten after every episode,
+/// and polars' own writer tries a dictionary for every column first (a cardinality sketch each),
+/// which cost more than writing the few hundred bytes a row.
 fn write_options() -> polars_parquet::write::WriteOptions {
     use polars_parquet::write::{CompressionOptions, Version, WriteOptions};
     WriteOptions {
@@ -357,6 +411,17 @@ fn write_options() -> polars_parquet::write::WriteOptions {
         compression: CompressionOptions::Uncompressed,
         data_page_size: None,
     }
+}
+
+/// The pages of `rows` (each column's, in the table's order), encoded and compressed to keep.
+fn encode_pages(
+    rows: &[EpisodeRow],
+    parquet: &SchemaDescriptor,
+) -> PolarsResult<Vec<Vec<KeptPage>>> {
+    encode_group(rows, parquet)?
+        .iter()
+        .map(|column| column.iter().map(KeptPage::compress).collect())
+        .collect()
 }
 
 /// The encoded pages of `rows` as one row group of the table whose parquet schema is `parquet`.
@@ -409,34 +474,23 @@ impl polars_parquet::write::FallibleStreamingIterator for KeptPages<'_> {
 }
 
 /// Writes a parquet file of schema `schema`: the kept row groups (`group` rows each), then
-/// `last` (row count, encoded pages), if any.
+/// `last` (row count, each column's pages), if any.
 fn write_parquet(
     out: &mut impl std::io::Write,
     schema: ArrowSchema,
     group: usize,
     kept: &[Vec<Vec<KeptPage>>],
-    last: Option<(usize, GroupPages)>,
+    last: Option<(usize, Vec<Vec<KeptPage>>)>,
 ) -> PolarsResult<()> {
-    use polars_parquet::write::{
-        Compressor, DynIter, DynStreamingIterator, FallibleStreamingIterator, FileWriter,
-    };
+    use polars_parquet::write::{DynIter, DynStreamingIterator, FileWriter};
     let mut writer = FileWriter::try_new(out, schema, write_options())?;
-    for pages in kept {
+    let groups = kept.iter().map(|pages| (group, pages.as_slice()));
+    for (rows, pages) in groups.chain(last.as_ref().map(|(n, pages)| (*n, pages.as_slice()))) {
         let columns = DynIter::new(pages.iter().map(|column| {
             Ok(DynStreamingIterator::new(KeptPages {
                 pages: column.iter(),
                 current: None,
             }))
-        }));
-        writer.write(group as u64, columns)?;
-    }
-    if let Some((rows, pages)) = last {
-        let columns = DynIter::new(pages.into_iter().map(|column| {
-            let pages = DynIter::new(column.into_iter().map(|page| Ok(Page::Data(page))));
-            Ok(DynStreamingIterator::new(
-                Compressor::new(pages, CompressionOptions::Uncompressed, Vec::new())
-                    .map_err(PolarsError::from),
-            ))
         }));
         writer.write(rows as u64, columns)?;
     }
@@ -597,23 +651,36 @@ mod tests {
     #[test]
     fn a_table_written_row_by_row_is_the_table_written_at_once() {
         let dir = tempfile::tempdir().unwrap();
-        // Small groups, so that a few dozen rows make several.
-        let group = 16;
-        let n = 2 * group + 5;
+        // Small groups, so that a few dozen rows make several, and pages that do not divide
+        // them (a group's last rows, fewer than a page, are kept only with the whole group).
+        let (group, page) = (16, 5);
+        let n = 2 * group + 7;
         let all = rows(n);
         let once = dir.path().join("once.parquet");
-        TableWriter::with_group_rows(&once, all.clone(), group)
+        TableWriter::with_layout(&once, all.clone(), group, page)
             .unwrap()
             .write()
             .unwrap();
         assert_eq!(read_table(&once).unwrap(), all);
         let once = std::fs::read(&once).unwrap();
-        // Row by row, as a run writes it, and resumed at several points (inside a group, at a
-        // group's end, at the start of the next).
-        for resume_at in [0, 7, group, group + 1, 2 * group, n - 1] {
+        // Row by row, as a run writes it, and resumed at several points (inside a page, at a
+        // page's end, in a group's last rows short of a page, at a group's end, at the start of
+        // the next, at a page's end in the next group).
+        for resume_at in [
+            0,
+            3,
+            page,
+            7,
+            15,
+            group,
+            group + 1,
+            group + page,
+            2 * group,
+            n - 1,
+        ] {
             let path = dir.path().join(format!("rows_{resume_at}.parquet"));
             let mut w =
-                TableWriter::with_group_rows(&path, all[..resume_at].to_vec(), group).unwrap();
+                TableWriter::with_layout(&path, all[..resume_at].to_vec(), group, page).unwrap();
             w.write().unwrap();
             assert_eq!(read_table(&path).unwrap(), &all[..resume_at]);
             for (i, r) in all[resume_at..].iter().enumerate() {
@@ -642,6 +709,30 @@ mod tests {
             .unwrap()
             .clone();
         assert_eq!(meta.row_groups.len(), 3);
+        // A full group's column chunk is one page; the open group's, its kept pages of 5 rows
+        // and the rest.
+        let bytes = std::fs::read(dir.path().join("rows_0.parquet")).unwrap();
+        let pages: Vec<Vec<usize>> = meta
+            .row_groups
+            .iter()
+            .map(|g| {
+                let c = &g.parquet_columns()[0];
+                let r = c.byte_range();
+                let chunk = bytes[r.start as usize..r.end as usize].to_vec();
+                polars_parquet::parquet::read::PageReader::new(
+                    std::io::Cursor::new(chunk.into()),
+                    c,
+                    Vec::new(),
+                    usize::MAX,
+                )
+                .map(|p| match p.unwrap() {
+                    CompressedPage::Data(p) => p.num_values(),
+                    CompressedPage::Dict(_) => panic!("a dictionary page"),
+                })
+                .collect()
+            })
+            .collect();
+        assert_eq!(pages, [vec![16], vec![16], vec![5, 2]]);
     }
 
     #[test]
