@@ -226,14 +226,15 @@ impl KeptPage {
     }
 }
 
-/// The table of a run being written: its rows, and the encoded pages of its full groups and of
-/// the open group's full pages.
+/// The table of a run being written: the encoded pages of its full groups and of the open
+/// group's full pages, and the open group's rows (a full group's rows are not needed again).
 ///
 /// The file's bytes depend only on the rows (groups of [`ROW_GROUP_ROWS`], one page a column,
 /// then the rest in pages of [`PAGE_ROWS`] and the rows after them), so a resumed run, which
 /// starts a writer with the rows it found, ends with the same file.
 pub struct TableWriter {
     path: PathBuf,
+    /// The rows of the open (last) group.
     rows: Vec<EpisodeRow>,
     /// Rows a row group ([`ROW_GROUP_ROWS`]; fewer in tests).
     group: usize,
@@ -241,9 +242,9 @@ pub struct TableWriter {
     page: usize,
     /// The full row groups' pages: for each group, each column's.
     sealed: Vec<Vec<Vec<KeptPage>>>,
-    /// The open group's full pages, each column's, and the rows they hold.
+    /// The open group's full pages, each column's, and how many of its rows they hold.
     open: Vec<Vec<KeptPage>>,
-    open_rows: usize,
+    kept_rows: usize,
     /// The table's arrow schema and its parquet form, the same for every rewrite.
     schema: ArrowSchema,
     parquet: SchemaDescriptor,
@@ -279,7 +280,7 @@ impl TableWriter {
             page: page.max(1),
             sealed: Vec::new(),
             open: vec![Vec::new(); columns],
-            open_rows: 0,
+            kept_rows: 0,
             schema,
             parquet,
         };
@@ -292,9 +293,14 @@ impl TableWriter {
         &self.path
     }
 
-    /// The rows so far.
-    pub fn rows(&self) -> &[EpisodeRow] {
-        &self.rows
+    /// The number of rows so far.
+    pub fn len(&self) -> usize {
+        self.sealed.len() * self.group + self.rows.len()
+    }
+
+    /// Whether the table has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 
     /// Adds a row and rewrites the file.
@@ -304,13 +310,8 @@ impl TableWriter {
         self.write()
     }
 
-    /// The first row of the open group.
-    fn open_start(&self) -> usize {
-        self.sealed.len() * self.group
-    }
-
     /// Encodes and keeps every full page of the open group not yet kept, and each group, whole,
-    /// once it is full.
+    /// once it is full (its rows are then dropped).
     fn keep(&mut self) -> Result<(), TableError> {
         let path = self.path.clone();
         let pe = |source| TableError::Polars {
@@ -318,24 +319,25 @@ impl TableWriter {
             source,
         };
         loop {
-            let (start, end) = (self.open_start(), self.open_start() + self.group);
-            let from = start + self.open_rows;
-            let to = (from + self.page).min(end);
+            let from = self.kept_rows;
+            let to = (from + self.page).min(self.group);
             if self.rows.len() < to {
                 return Ok(());
             }
-            if to == end {
+            if to == self.group {
                 // One page a column, since every rewrite writes each kept page again.
-                let group = encode_pages(&self.rows[start..end], &self.parquet).map_err(pe)?;
-                self.sealed.push(group);
+                let group = &self.rows[..self.group];
+                self.sealed
+                    .push(encode_pages(group, &self.parquet).map_err(pe)?);
+                self.rows.drain(..self.group);
                 self.open.iter_mut().for_each(Vec::clear);
-                self.open_rows = 0;
+                self.kept_rows = 0;
             } else {
                 let pages = encode_pages(&self.rows[from..to], &self.parquet).map_err(pe)?;
                 for (kept, column) in self.open.iter_mut().zip(pages) {
                     kept.extend(column);
                 }
-                self.open_rows += to - from;
+                self.kept_rows = to;
             }
         }
     }
@@ -353,14 +355,14 @@ impl TableWriter {
             path: tmp.clone(),
             source,
         };
-        let open = &self.rows[self.open_start()..];
+        let open = &self.rows;
         // An empty table has one empty row group, as polars writes it; a table that ends on a
         // full group has no empty one after it.
         let last = (!open.is_empty() || self.sealed.is_empty())
             .then(|| {
-                let tail = &open[self.open_rows..];
+                let tail = &open[self.kept_rows..];
                 // (An empty table's columns get polars' page for no rows.)
-                let pages = if tail.is_empty() && self.open_rows > 0 {
+                let pages = if tail.is_empty() && self.kept_rows > 0 {
                     vec![Vec::new(); self.open.len()]
                 } else {
                     encode_pages(tail, &self.parquet)?
@@ -693,7 +695,7 @@ mod tests {
                     "after {done} rows"
                 );
             }
-            assert_eq!(w.rows(), &all[..]);
+            assert_eq!(w.len(), n);
             assert!(
                 std::fs::read(&path).unwrap() == once,
                 "resumed at {resume_at}: the same bytes as the table written at once"
