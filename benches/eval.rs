@@ -104,7 +104,7 @@ fn bench(c: &mut Criterion) {
     g.finish();
 
     // The JPEG of a recorded frame (`--jpeg-quality` 85, 128×128): the views from the goal poses
-    // of the first 20 val episodes, rendered as a run renders them, so the content is real.
+    // of a 20-episode val plan, rendered as a run renders them, so the content is real.
     let mut g = c.benchmark_group("recorded_frame_config_a");
     let opts = options(dir.path(), "random", false, 1);
     let generator = SceneGenerator::new();

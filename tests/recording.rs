@@ -569,8 +569,9 @@ fn raw_rgb_is_recorded_as_raw_images_in_both_formats() {
     assert_eq!(img["bytes"], 128 * 128 * 3);
 }
 
-/// A table long enough to have kept row groups (LZ4-compressed pages of 64 rows) reads back in
-/// Python's polars and pyarrow, which researchers read it with, as the rows written.
+/// A table long enough to have kept row groups and, in its last group, several pages (all
+/// LZ4-compressed) reads back in Python's polars and pyarrow, which researchers read it with, as
+/// the rows written.
 #[test]
 fn a_table_of_several_row_groups_reads_back_in_python() {
     use zson_record::fixture;
@@ -578,7 +579,7 @@ fn a_table_of_several_row_groups_reads_back_in_python() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("episodes.parquet");
     let ep = fixture::episode("synth/val/0", 0, 3);
-    let n = 2 * ROW_GROUP_ROWS + 52;
+    let n = 2 * ROW_GROUP_ROWS + 300;
     let rows: Vec<EpisodeRow> = (0..n)
         .map(|i| {
             let mut r = EpisodeRow::of(&ep, i as u64);

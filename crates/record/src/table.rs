@@ -5,7 +5,7 @@
 //! renamed) after every episode: a killed run leaves the table of every completed episode. Rows
 //! go in row groups of [`ROW_GROUP_ROWS`]. A full group is encoded and LZ4-compressed once, one
 //! page a column, and kept; so is every full page of [`PAGE_ROWS`] rows of the last, open group.
-//! A rewrite encodes the few rows after the last kept page and writes the kept pages' compressed
+//! A rewrite encodes the rows after the last kept page and writes the kept pages' compressed
 //! bytes again.
 
 use std::fs::File;
@@ -176,10 +176,11 @@ pub fn write_table(path: &Path, rows: &[EpisodeRow]) -> Result<(), TableError> {
 pub const ROW_GROUP_ROWS: usize = 1024;
 
 /// Rows of each kept page of the open row group, so that a rewrite after every episode encodes
-/// fewer than this many rows, however long the run. Encoding costs about 1.7 µs a row and
-/// writing a kept page about 1.5 µs whatever its size (40-odd columns each): when only full
-/// groups were kept, re-encoding the open group's 512 rows on average was most of a rewrite,
-/// and pages of 64 rows in every group made a 10,000-row rewrite three times slower.
+/// fewer than this many rows, however long the run (but for the rewrite that fills a group,
+/// which encodes the group). Encoding a row costs about 1.7 µs and writing a kept page about
+/// 1.5 µs whatever its size, for each of the 22 columns' pages together: when only full groups
+/// were kept, re-encoding the open group's 512 rows on average was most of a rewrite, and pages
+/// of 64 rows in every group made a 10,000-row rewrite three times slower.
 pub const PAGE_ROWS: usize = 128;
 
 /// The encoded pages of some rows: a list for each column, in the table's column order.
@@ -285,6 +286,8 @@ impl TableWriter {
             parquet,
         };
         w.keep()?;
+        // A resumed run's rows of full groups are gone; their room goes too.
+        w.rows.shrink_to_fit();
         Ok(w)
     }
 
@@ -325,7 +328,8 @@ impl TableWriter {
                 return Ok(());
             }
             if to == self.group {
-                // One page a column, since every rewrite writes each kept page again.
+                // One page a column (polars cuts pages at 1 MB, far above a group's column),
+                // since every rewrite writes each kept page again.
                 let group = &self.rows[..self.group];
                 self.sealed
                     .push(encode_pages(group, &self.parquet).map_err(pe)?);
@@ -360,13 +364,8 @@ impl TableWriter {
         // full group has no empty one after it.
         let last = (!open.is_empty() || self.sealed.is_empty())
             .then(|| {
-                let tail = &open[self.kept_rows..];
-                // (An empty table's columns get polars' page for no rows.)
-                let pages = if tail.is_empty() && self.kept_rows > 0 {
-                    vec![Vec::new(); self.open.len()]
-                } else {
-                    encode_pages(tail, &self.parquet)?
-                };
+                // (No rows give no pages.)
+                let pages = encode_pages(&open[self.kept_rows..], &self.parquet)?;
                 let columns = self
                     .open
                     .iter()
@@ -650,72 +649,14 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn a_table_written_row_by_row_is_the_table_written_at_once() {
-        let dir = tempfile::tempdir().unwrap();
-        // Small groups, so that a few dozen rows make several, and pages that do not divide
-        // them (a group's last rows, fewer than a page, are kept only with the whole group).
-        let (group, page) = (16, 5);
-        let n = 2 * group + 7;
-        let all = rows(n);
-        let once = dir.path().join("once.parquet");
-        TableWriter::with_layout(&once, all.clone(), group, page)
-            .unwrap()
-            .write()
-            .unwrap();
-        assert_eq!(read_table(&once).unwrap(), all);
-        let once = std::fs::read(&once).unwrap();
-        // Row by row, as a run writes it, and resumed at several points (inside a page, at a
-        // page's end, in a group's last rows short of a page, at a group's end, at the start of
-        // the next, at a page's end in the next group).
-        for resume_at in [
-            0,
-            3,
-            page,
-            7,
-            15,
-            group,
-            group + 1,
-            group + page,
-            2 * group,
-            n - 1,
-        ] {
-            let path = dir.path().join(format!("rows_{resume_at}.parquet"));
-            let mut w =
-                TableWriter::with_layout(&path, all[..resume_at].to_vec(), group, page).unwrap();
-            w.write().unwrap();
-            assert_eq!(read_table(&path).unwrap(), &all[..resume_at]);
-            for (i, r) in all[resume_at..].iter().enumerate() {
-                w.push(r.clone()).unwrap();
-                let done = resume_at + i + 1;
-                // Every rewrite is a whole table of the rows so far.
-                assert_eq!(
-                    read_table(&path).unwrap(),
-                    &all[..done],
-                    "after {done} rows"
-                );
-            }
-            assert_eq!(w.len(), n);
-            assert!(
-                std::fs::read(&path).unwrap() == once,
-                "resumed at {resume_at}: the same bytes as the table written at once"
-            );
-        }
-        // Kept groups make a file of several row groups, which polars reads as one table.
-        let df = ParquetReader::new(File::open(dir.path().join("rows_0.parquet")).unwrap())
-            .finish()
-            .unwrap();
-        assert_eq!(df.height(), n);
-        let meta = ParquetReader::new(File::open(dir.path().join("rows_0.parquet")).unwrap())
+    /// The rows of each page of each row group of the table at `path` (its first column's).
+    fn page_rows(path: &Path) -> Vec<Vec<usize>> {
+        let meta = ParquetReader::new(File::open(path).unwrap())
             .get_metadata()
             .unwrap()
             .clone();
-        assert_eq!(meta.row_groups.len(), 3);
-        // A full group's column chunk is one page; the open group's, its kept pages of 5 rows
-        // and the rest.
-        let bytes = std::fs::read(dir.path().join("rows_0.parquet")).unwrap();
-        let pages: Vec<Vec<usize>> = meta
-            .row_groups
+        let bytes = std::fs::read(path).unwrap();
+        meta.row_groups
             .iter()
             .map(|g| {
                 let c = &g.parquet_columns()[0];
@@ -733,8 +674,72 @@ mod tests {
                 })
                 .collect()
             })
-            .collect();
-        assert_eq!(pages, [vec![16], vec![16], vec![5, 2]]);
+            .collect()
+    }
+
+    #[test]
+    fn a_table_written_row_by_row_is_the_table_written_at_once() {
+        let dir = tempfile::tempdir().unwrap();
+        // Small groups, so that a few dozen rows make several, with pages that divide them, pages
+        // that do not (a group's last rows, fewer than a page, are kept only with the whole
+        // group), a page as large as the group, a larger one, and pages of one row.
+        for (group, page) in [(16, 5), (16, 6), (16, 4), (16, 16), (4, 8), (16, 1)] {
+            // Two full groups, then several kept pages and a few rows more where there is room.
+            let n = 2 * group + (2 * page + 2).min(group - 1);
+            let all = rows(n);
+            let path = dir.path().join(format!("rows_{group}_{page}.parquet"));
+            let mut w = TableWriter::with_layout(&path, Vec::new(), group, page).unwrap();
+            w.write().unwrap();
+            // A writer started with the rows so far, as a resumed run starts one; it is pushed
+            // the next row with the first writer.
+            let mut resumed: Option<TableWriter> = None;
+            for k in 0..=n {
+                let at = |what: &str| format!("{group}/{page}, after {k} rows: {what}");
+                if k > 0 {
+                    w.push(all[k - 1].clone()).unwrap();
+                    let r = resumed.as_mut().unwrap();
+                    r.push(all[k - 1].clone()).unwrap();
+                    assert!(
+                        std::fs::read(r.path()).unwrap() == std::fs::read(&path).unwrap(),
+                        "{}",
+                        at("a writer started one row before gives the same bytes")
+                    );
+                }
+                assert_eq!(w.len(), k);
+                // Every rewrite is a whole table of the rows so far.
+                assert_eq!(read_table(&path).unwrap(), &all[..k], "{}", at("rows"));
+                let fresh = dir.path().join(format!("fresh_{}.parquet", k % 2));
+                let f = TableWriter::with_layout(&fresh, all[..k].to_vec(), group, page).unwrap();
+                f.write().unwrap();
+                assert!(
+                    std::fs::read(&fresh).unwrap() == std::fs::read(&path).unwrap(),
+                    "{}",
+                    at("a writer started with these rows gives the same bytes")
+                );
+                resumed = Some(f);
+                if k == 0 {
+                    continue;
+                }
+                // Full groups are one page; the open group is its full pages and the rest; a
+                // table ending on a full group has no empty group after it.
+                let mut want = vec![vec![group]; k / group];
+                let open = k % group;
+                if open > 0 {
+                    let mut pages = vec![page; if page < group { open / page } else { 0 }];
+                    let rest = open - pages.len() * page;
+                    if rest > 0 {
+                        pages.push(rest);
+                    }
+                    want.push(pages);
+                }
+                assert_eq!(page_rows(&path), want, "{}", at("pages"));
+            }
+        }
+        // Kept groups make a file of several row groups, which polars reads as one table.
+        let df = ParquetReader::new(File::open(dir.path().join("rows_16_5.parquet")).unwrap())
+            .finish()
+            .unwrap();
+        assert_eq!(df.height(), 2 * 16 + 12);
     }
 
     #[test]
