@@ -359,27 +359,15 @@ impl TableWriter {
             path: tmp.clone(),
             source,
         };
-        let open = &self.rows;
         // An empty table has one empty row group, as polars writes it; a table that ends on a
-        // full group has no empty one after it.
-        let last = (!open.is_empty() || self.sealed.is_empty())
-            .then(|| {
-                // (No rows give no pages.)
-                let pages = encode_pages(&open[self.kept_rows..], &self.parquet)?;
-                let columns = self
-                    .open
-                    .iter()
-                    .zip(pages)
-                    .map(|(kept, tail)| {
-                        let mut column = kept.clone();
-                        column.extend(tail);
-                        column
-                    })
-                    .collect();
-                PolarsResult::Ok((open.len(), columns))
-            })
+        // full group has no empty one after it. (No rows give no pages.)
+        let tail = (!self.rows.is_empty() || self.sealed.is_empty())
+            .then(|| encode_pages(&self.rows[self.kept_rows..], &self.parquet))
             .transpose()
             .map_err(pe)?;
+        let last = tail
+            .as_deref()
+            .map(|tail| (self.rows.len(), self.open.as_slice(), tail));
         let mut file = std::io::BufWriter::new(File::create(&tmp).map_err(io)?);
         write_parquet(
             &mut file,
@@ -454,9 +442,10 @@ fn encode_group(rows: &[EpisodeRow], parquet: &SchemaDescriptor) -> PolarsResult
     Ok(group)
 }
 
-/// A kept column chunk's pages, as the writer takes them (one at a time, by reference).
+/// A column chunk's kept pages, then the pages after them, as the writer takes them (one at a
+/// time, by reference).
 struct KeptPages<'a> {
-    pages: std::slice::Iter<'a, KeptPage>,
+    pages: std::iter::Chain<std::slice::Iter<'a, KeptPage>, std::slice::Iter<'a, KeptPage>>,
     current: Option<CompressedPage>,
 }
 
@@ -474,22 +463,27 @@ impl polars_parquet::write::FallibleStreamingIterator for KeptPages<'_> {
     }
 }
 
+/// Some rows' kept pages: a list for each column, in the table's column order.
+type ColumnPages = [Vec<KeptPage>];
+
 /// Writes a parquet file of schema `schema`: the kept row groups (`group` rows each), then
-/// `last` (row count, each column's pages), if any.
+/// `last` (row count, each column's kept pages and each column's pages after them), if any.
 fn write_parquet(
     out: &mut impl std::io::Write,
     schema: ArrowSchema,
     group: usize,
     kept: &[Vec<Vec<KeptPage>>],
-    last: Option<(usize, Vec<Vec<KeptPage>>)>,
+    last: Option<(usize, &ColumnPages, &ColumnPages)>,
 ) -> PolarsResult<()> {
     use polars_parquet::write::{DynIter, DynStreamingIterator, FileWriter};
     let mut writer = FileWriter::try_new(out, schema, write_options())?;
-    let groups = kept.iter().map(|pages| (group, pages.as_slice()));
-    for (rows, pages) in groups.chain(last.as_ref().map(|(n, pages)| (*n, pages.as_slice()))) {
-        let columns = DynIter::new(pages.iter().map(|column| {
+    let none: &ColumnPages = &[];
+    let groups = kept.iter().map(|pages| (group, pages.as_slice(), none));
+    for (rows, pages, tail) in groups.chain(last) {
+        let columns = DynIter::new(pages.iter().enumerate().map(move |(i, column)| {
+            let rest = tail.get(i).map_or(&[][..], Vec::as_slice);
             Ok(DynStreamingIterator::new(KeptPages {
-                pages: column.iter(),
+                pages: column.iter().chain(rest),
                 current: None,
             }))
         }));
