@@ -62,7 +62,7 @@ fn bench(c: &mut Criterion) {
     ] {
         let opts = options(dir.path(), agent, record, threads);
         let plan = eval::plan(&opts).expect("the plan");
-        let results = eval::run_planned(&opts, &plan, |_, _, _| {}).expect("a run");
+        let results = eval::run_planned(&opts, &plan, |_| {}).expect("a run");
         let steps: u64 = results
             .iter()
             .map(|r| u64::from(r.outcome.num_steps) + 1)
@@ -80,7 +80,7 @@ fn bench(c: &mut Criterion) {
         }
         g.throughput(Throughput::Elements(steps));
         g.bench_function(name, |b| {
-            b.iter(|| eval::run_planned(&opts, &plan, |_, _, _| {}).expect("a run"))
+            b.iter(|| eval::run_planned(&opts, &plan, |_| {}).expect("a run"))
         });
     }
     g.finish();
@@ -91,7 +91,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     let mut opts = options(dir.path(), "random", true, 2);
     opts.episodes = 100;
-    let steps: u64 = eval::run(&opts, |_, _, _| {})
+    let steps: u64 = eval::run(&opts, |_| {})
         .expect("a run")
         .iter()
         .map(|r| u64::from(r.outcome.num_steps) + 1)
@@ -99,7 +99,7 @@ fn bench(c: &mut Criterion) {
     eprintln!("whole run: 100 episodes, {steps} steps");
     g.throughput(Throughput::Elements(steps));
     g.bench_function("random/plan_and_run_rrd_mcap_parquet_2_threads", |b| {
-        b.iter(|| eval::run(&opts, |_, _, _| {}).expect("a run"))
+        b.iter(|| eval::run(&opts, |_| {}).expect("a run"))
     });
     g.finish();
 

@@ -3,7 +3,8 @@
 
 Usage: read_mcap.py PATH  -> prints JSON: per-topic message counts and schema names, every
 `/episode` and `/step` message (decoded JSON), for each image message its format/encoding, size
-and the SHA-256 of its bytes, and the world->agent transforms. A file whose writer was killed
+and the SHA-256 of its bytes, the world->agent transforms, and from the summary each chunk's
+compression and the number of channels its message indexes cover. A file whose writer was killed
 (no footer) is read linearly up to its torn tail; "torn" says whether one was met.
 """
 from __future__ import annotations
@@ -28,6 +29,11 @@ def main(argv: list[str]) -> int:
             summary = make_reader(f).get_summary()
         except Exception:  # noqa: BLE001 - no footer: a killed writer
             summary = None
+        if summary is not None:
+            out["chunks"] = [
+                {"compression": c.compression, "indexed_channels": len(c.message_index_offsets)}
+                for c in summary.chunk_indexes
+            ]
         f.seek(0)
         reader = make_reader(f) if summary is not None else NonSeekingReader(f)
         try:

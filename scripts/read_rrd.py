@@ -4,11 +4,17 @@
 Usage: read_rrd.py PATH RECORDING_ID
 
 Prints JSON:
-  {"recordings": [{"id", "name"}...],       # every recording in the file, in file order
+  {"recordings": [{"id", "name", "application_id"}...],  # every recording, in file order
+   "blueprint_views": N,                    # views in the file's blueprint
+   "timelines": [...],                      # every timeline of the chosen recording's chunks
    "steps": [...],                          # union of `step` values of the entities below, sorted
    "rgb_sizes", "rgb_sha256",               # EncodedImage:blob at world/agent/camera/rgb
    "translations", "rotations",             # Transform3D at world/agent ([x,y,z], [x,y,z,w])
-   "reward", "distance_to_goal"}            # Scalars at metrics/*
+   "reward", "distance_to_goal", "goal_similarity", "angle_to_goal",  # Scalars at metrics/*
+   "reward_terms",                          # the Scalars batch at reward_terms, a list a step
+   "actions",                               # TextLog:text at actions
+   "reward_term_names",                     # SeriesLines:names at reward_terms (static)
+   "goal_image_sha256"}                     # EncodedImage:blob at episode/goal_image (static)
 Arrays are aligned with "steps"; a step where an entity has no row gives null.
 
 Works with rerun-sdk 0.36 (no `rerun.dataframe` any more). Uses `rerun.experimental.RrdReader`
@@ -33,6 +39,11 @@ ROTATION = ("/world/agent", "Transform3D:quaternion")
 REWARD = ("/metrics/reward", "Scalars:scalars")
 DIST = ("/metrics/distance_to_goal", "Scalars:scalars")
 SIM = ("/metrics/goal_similarity", "Scalars:scalars")
+ANGLE = ("/metrics/angle_to_goal", "Scalars:scalars")
+TERMS = ("/reward_terms", "Scalars:scalars")
+TERM_NAMES = ("/reward_terms", "SeriesLines:names")
+ACTIONS = ("/actions", "TextLog:text")
+GOAL_IMAGE = ("/episode/goal_image", "EncodedImage:blob")
 
 
 def _column(rb: pa.RecordBatch, component: str) -> pa.Array | None:
@@ -60,15 +71,33 @@ def _stream(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> rrx.LazyChunkStream
         return reader.stream(store=entry)
 
 
-def recording_name(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> str | None:
-    """`RecordingInfo:name`, a static component of the `/__properties` entity (None if never sent)."""
-    name = None
-    for chunk in _stream(reader, entry).filter(content=PROPERTIES, components="RecordingInfo:name"):
-        col = _column(chunk.to_record_batch(), "RecordingInfo:name")
+def static_cell(reader: rrx.RrdReader, entry: rrx.StoreEntry, entity: str, component: str) -> Any:
+    """The batch of a static component of `entity` (a Python list; None if never sent)."""
+    found = None
+    for chunk in _stream(reader, entry).filter(content=entity, components=component):
+        if chunk.entity_path != entity:
+            continue
+        col = _column(chunk.to_record_batch(), component)
         for cell in col.to_pylist() if col is not None else []:
             if cell:
-                name = cell[-1]  # latest write wins
-    return name
+                found = cell  # latest write wins
+    return found
+
+
+def recording_name(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> str | None:
+    """`RecordingInfo:name`, a static component of the `/__properties` entity (None if never sent)."""
+    name = static_cell(reader, entry, PROPERTIES, "RecordingInfo:name")
+    return name[-1] if name else None
+
+
+def timelines(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> list[str]:
+    """The names of the index (timeline) columns of every chunk of the recording."""
+    names = set()
+    for chunk in _stream(reader, entry):
+        for field in chunk.to_record_batch().schema:
+            if (field.metadata or {}).get(b"rerun:kind") == b"index":
+                names.add(field.name)
+    return sorted(names)
 
 
 def read_columns(
@@ -110,13 +139,16 @@ def main(argv: list[str]) -> int:
     path, rec_id = argv[1], argv[2]
     reader = rrx.RrdReader(path)
     entries = reader.recordings()
-    recordings = [{"id": e.recording_id, "name": recording_name(reader, e)} for e in entries]
+    recordings = [
+        {"id": e.recording_id, "name": recording_name(reader, e), "application_id": e.application_id}
+        for e in entries
+    ]
     entry = next((e for e in entries if e.recording_id == rec_id), None)
     if entry is None:
         print(f"no recording {rec_id!r} in {path}; have {[e.recording_id for e in entries]}", file=sys.stderr)
         return 1
 
-    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST, SIM]
+    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST, SIM, ANGLE, TERMS, ACTIONS]
     cols = read_columns(reader, entry, wanted)
     steps = sorted(set().union(*(cols[w].keys() for w in wanted)))
 
@@ -124,6 +156,8 @@ def main(argv: list[str]) -> int:
         return [cols[w][s][0] if cols[w].get(s) else None for s in steps]
 
     blobs = [bytes(b) if b is not None else None for b in first(RGB)]
+    goal_blob = static_cell(reader, entry, *GOAL_IMAGE)
+    goal_image = hashlib.sha256(bytes(goal_blob[0])).hexdigest() if goal_blob else None
     # The layout: the views of the file's blueprint store(s).
     views = set()
     for bp in reader.blueprints():
@@ -142,6 +176,12 @@ def main(argv: list[str]) -> int:
         "reward": first(REWARD),
         "distance_to_goal": first(DIST),
         "goal_similarity": first(SIM),
+        "angle_to_goal": first(ANGLE),
+        "reward_terms": [cols[TERMS].get(s) for s in steps],
+        "actions": first(ACTIONS),
+        "reward_term_names": static_cell(reader, entry, *TERM_NAMES),
+        "goal_image_sha256": goal_image,
+        "timelines": timelines(reader, entry),
     }
     json.dump(result, sys.stdout)
     print()

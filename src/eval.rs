@@ -110,6 +110,29 @@ impl EvalOptions {
             .then(|| self.checkpoint.clone().unwrap_or_else(default_checkpoint))
     }
 
+    /// The options that decide a run's episodes and what its files hold (all but the thread
+    /// count and where the files go), as JSON under the flags' names. The table keeps them
+    /// ([`TableWriter::with_run`]), and `--resume` refuses a run whose options differ.
+    pub fn run_options(&self) -> serde_json::Value {
+        serde_json::json!({
+            "dataset": self.dataset.as_ref().map(|d| d.display().to_string()),
+            "task": self.task.name(),
+            "split": self.split.name(),
+            "episodes": self.episodes,
+            "agent": self.agent_label(),
+            "checkpoint": self.semnav_checkpoint().map(|c| c.display().to_string()),
+            "goal-encoder": self.goal_encoder,
+            "config": self.config.name,
+            "seed": self.seed,
+            "max-steps": self.max_steps,
+            "categories": self.categories.iter().map(|c| c.name()).collect::<Vec<_>>(),
+            "shard": self.shard.map(|(k, n)| format!("{k}/{n}")),
+            "jpeg-quality": self.jpeg_quality,
+            "raw-rgb": self.raw_rgb,
+            "depth": self.depth,
+        })
+    }
+
     /// Whether any sink needs images.
     pub fn records_images(&self) -> bool {
         self.record.is_some() || self.mcap.is_some()
@@ -130,6 +153,19 @@ pub struct EpisodeResult {
     pub category: String,
     /// Its outcome.
     pub outcome: EpisodeOutcome,
+}
+
+/// Where a run stands, as the progress callback sees it after each episode.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress<'a> {
+    /// Episodes done, those carried over by `--resume` included.
+    pub done: usize,
+    /// Episodes of the run.
+    pub total: usize,
+    /// Episodes carried over by `--resume` (not this process's work): the first of `results`.
+    pub resumed: usize,
+    /// Every finished episode so far, in run order.
+    pub results: &'a [EpisodeResult],
 }
 
 /// An episode of the plan. Houses are not kept: workers rebuild each from its scene id when
@@ -559,22 +595,38 @@ fn create_parent(path: &Path, flag: &str) -> Result<()> {
 }
 
 impl Sinks {
-    /// Creates every file the options name (truncating them).
+    /// Creates every file the options name (truncating them). When one cannot be made, those
+    /// made before it are removed: a run that never started leaves no recording behind.
     pub fn create(opts: &EvalOptions) -> Result<Self> {
+        let mut made: Vec<PathBuf> = Vec::new();
+        let sinks = Self::create_each(opts, &mut made);
+        if sinks.is_err() {
+            for p in &made {
+                // Best effort: the error that stopped the run is the one to report.
+                let _ = std::fs::remove_file(p);
+            }
+        }
+        sinks
+    }
+
+    /// [`Self::create`]'s work, noting in `made` each file it made.
+    fn create_each(opts: &EvalOptions, made: &mut Vec<PathBuf>) -> Result<Self> {
         let rrd = match &opts.record {
             Some(p) => {
                 create_parent(p, "--record")?;
-                Some(
-                    RrdWriter::create(p, APPLICATION_ID)
-                        .with_context(|| format!("--record {}", p.display()))?,
-                )
+                let w = RrdWriter::create(p, APPLICATION_ID)
+                    .with_context(|| format!("--record {}", p.display()))?;
+                made.push(p.clone());
+                Some(w)
             }
             None => None,
         };
         let mcap = match &opts.mcap {
             Some(p) => {
                 create_parent(p, "--mcap")?;
-                Some(McapWriter::create(p).with_context(|| format!("--mcap {}", p.display()))?)
+                let w = McapWriter::create(p).with_context(|| format!("--mcap {}", p.display()))?;
+                made.push(p.clone());
+                Some(w)
             }
             None => None,
         };
@@ -587,7 +639,7 @@ impl Sinks {
                     Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                     Err(e) => return Err(e).with_context(|| format!("--out: {}", p.display())),
                 }
-                Some(TableWriter::new(&p, Vec::new())?)
+                Some(TableWriter::new(&p, Vec::new())?.with_run(opts.run_options().to_string()))
             }
             None => None,
         };
@@ -607,7 +659,11 @@ impl Sinks {
     /// Sets the table's rows (for resuming) and writes it.
     pub fn set_rows(&mut self, rows: Vec<EpisodeRow>) -> Result<()> {
         if let Some(w) = &mut self.table {
-            *w = TableWriter::new(w.path(), rows)?;
+            let mut fresh = TableWriter::new(w.path(), rows)?;
+            if let Some(run) = w.run() {
+                fresh = fresh.with_run(run);
+            }
+            *w = fresh;
             w.write()?;
         }
         Ok(())
@@ -733,11 +789,9 @@ pub fn make_agent(opts: &EvalOptions) -> Result<Box<dyn Policy>> {
     })
 }
 
-/// Runs the evaluation, calling `progress(done, total, results so far)` after each episode.
-pub fn run(
-    opts: &EvalOptions,
-    progress: impl FnMut(usize, usize, &[EpisodeResult]),
-) -> Result<Vec<EpisodeResult>> {
+/// Runs the evaluation, calling `progress` after each episode (and once at the start of a
+/// resumed run, for the episodes carried over).
+pub fn run(opts: &EvalOptions, progress: impl FnMut(Progress)) -> Result<Vec<EpisodeResult>> {
     make_agent(opts)?;
     let plan = plan(opts)?;
     run_planned(opts, &plan, progress)
@@ -750,7 +804,7 @@ type Finished = (EpisodeRecord, Option<EncodedEpisode>);
 pub fn run_planned(
     opts: &EvalOptions,
     plan: &[Planned],
-    mut progress: impl FnMut(usize, usize, &[EpisodeResult]),
+    mut progress: impl FnMut(Progress),
 ) -> Result<Vec<EpisodeResult>> {
     if plan.is_empty() {
         bail!(
@@ -771,7 +825,12 @@ pub fn run_planned(
     let mut results: Vec<EpisodeResult> = sinks.done.clone();
     let first = results.len();
     if first > 0 {
-        progress(first, total, &results);
+        progress(Progress {
+            done: first,
+            total,
+            resumed: first,
+            results: &results,
+        });
     }
     let threads = opts.threads.clamp(1, (total - first).max(1));
     let window = 4 * threads;
@@ -884,7 +943,12 @@ pub fn run_planned(
                 expect += 1;
                 *written.lock().unwrap_or_else(|e| e.into_inner()) = expect;
                 room.notify_all();
-                progress(results.len(), total, &results);
+                progress(Progress {
+                    done: results.len(),
+                    total,
+                    resumed: first,
+                    results: &results,
+                });
             }
         }
         if expect < total {

@@ -33,6 +33,46 @@ fn move_aside(path: &Path, flag: &str) -> Result<PathBuf> {
     Ok(src)
 }
 
+/// Refuses to resume with options other than those the interrupted run kept in its table
+/// (`recorded`), naming each that differs: the finished files must be those of one run.
+fn check_same_options(recorded: &str, now: &serde_json::Value, table: &Path) -> Result<()> {
+    let then: serde_json::Value = serde_json::from_str(recorded).with_context(|| {
+        format!(
+            "--resume: {}: its run's options are not JSON",
+            table.display()
+        )
+    })?;
+    let keys: std::collections::BTreeSet<&String> = [&then, now]
+        .into_iter()
+        .filter_map(serde_json::Value::as_object)
+        .flat_map(|o| o.keys())
+        .collect();
+    let show = |v: Option<&serde_json::Value>| match v {
+        None | Some(serde_json::Value::Null) => "none".to_string(),
+        Some(serde_json::Value::String(s)) => s.clone(),
+        Some(v) => v.to_string(),
+    };
+    let differ: Vec<String> = keys
+        .into_iter()
+        .filter(|k| then.get(k.as_str()) != now.get(k.as_str()))
+        .map(|k| {
+            format!(
+                "--{k} {} then, {} now",
+                show(then.get(k.as_str())),
+                show(now.get(k.as_str()))
+            )
+        })
+        .collect();
+    if !differ.is_empty() {
+        bail!(
+            "--resume: {} was written by a run with other options ({}); pass the options of the interrupted run",
+            table.display(),
+            differ.join("; ")
+        );
+    }
+    Ok(())
+}
+
 /// Opens the sinks of an interrupted run with its completed episodes copied over.
 pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
     let Some(table_path) = opts.table_path() else {
@@ -47,6 +87,12 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
     }
     let rows = table::read_table(&table_path)
         .with_context(|| format!("--resume: reading {}", table_path.display()))?;
+    // Tables written before the options were kept have none: their rows are checked below.
+    let recorded = table::read_run(&table_path)
+        .with_context(|| format!("--resume: reading {}", table_path.display()))?;
+    if let Some(recorded) = recorded {
+        check_same_options(&recorded, &opts.run_options(), &table_path)?;
+    }
     if rows.len() > plan.len() {
         bail!(
             "--resume: {} lists {} episodes but this run has {}: the options differ from the interrupted run's",

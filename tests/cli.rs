@@ -150,6 +150,154 @@ fn bad_flags_fail_clearly_before_any_episode() {
     assert!(!dir.path().join("summary.json").exists());
 }
 
+/// Whether `dir` takes no new file, whatever its permission bits say.
+fn takes_no_files(dir: &Path) -> bool {
+    std::fs::File::create(dir.join("zson-probe")).is_err()
+}
+
+#[test]
+fn a_folder_that_takes_no_files_is_refused_before_any_file_is_made() {
+    // sysfs folders have write bits but refuse every new file, for root too.
+    let sys = Path::new("/sys/kernel");
+    assert!(
+        sys.is_dir() && takes_no_files(sys),
+        "this test needs Linux's /sys/kernel"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("r.rrd");
+    std::fs::write(&rrd, b"an earlier recording").unwrap();
+    let out = dir.path().join("out");
+    let unwritable = sys.join("r.mcap");
+    let cases: [(Vec<&str>, &str); 3] = [
+        (
+            vec![
+                "--mcap",
+                unwritable.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            "--mcap /sys/kernel/r.mcap: cannot write in the folder /sys/kernel",
+        ),
+        (
+            vec!["--out", "/sys/kernel"],
+            "--out /sys/kernel: cannot write",
+        ),
+        (
+            vec!["--out", "/sys/kernel/zson/out"],
+            "--out /sys/kernel/zson/out: cannot write in the folder /sys/kernel",
+        ),
+    ];
+    for (args, needle) in cases {
+        let mut a = vec!["--episodes", "1", "--record", rrd.to_str().unwrap()];
+        a.extend(args.iter().copied());
+        let o = run(EVAL, &a);
+        let t = text(&o);
+        assert!(!o.status.success(), "{args:?} should fail: {t}");
+        assert!(
+            t.contains(needle) && !t.contains("panicked"),
+            "{args:?}: {t}"
+        );
+        // The cause is said once.
+        assert_eq!(t.matches("Permission denied").count(), 1, "{t}");
+        assert_eq!(
+            std::fs::read(&rrd).unwrap(),
+            b"an earlier recording",
+            "{args:?} touched --record"
+        );
+        assert!(!out.join("episodes.parquet").exists() && !out.join("summary.json").exists());
+    }
+}
+
+#[test]
+fn without_a_terminal_progress_lines_say_the_pace_and_time_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(
+        EVAL,
+        &[
+            "--episodes",
+            "3",
+            "--config",
+            "A",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    // The oracle moves in every episode, so each line's pace counts the steps so far.
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("zson-eval: ") && l.contains(" episodes "))
+        .collect();
+    assert_eq!(lines.len(), 3, "{err}");
+    for (k, line) in lines.iter().enumerate() {
+        assert!(
+            line.starts_with(&format!("zson-eval: {}/3 episodes  SR ", k + 1)),
+            "{line}"
+        );
+        let pace: f64 = line
+            .split("  ")
+            .find_map(|part| part.strip_suffix(" steps/s"))
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no steps/s in {line}"));
+        assert!(pace > 0.0, "{line}");
+        assert!(line.ends_with(" left)"), "{line}");
+    }
+}
+
+#[test]
+fn jpeg_quality_sets_the_recorded_frames_quality() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = |quality: &str| {
+        let mcap = dir.path().join(format!("q{quality}.mcap"));
+        let o = run(
+            EVAL,
+            &[
+                "--episodes",
+                "1",
+                "--config",
+                "A",
+                "--jpeg-quality",
+                quality,
+                "--mcap",
+                mcap.to_str().unwrap(),
+                "--out",
+                dir.path().join(quality).to_str().unwrap(),
+            ],
+        );
+        assert!(o.status.success(), "{}", text(&o));
+        let eps = zson_record::mcap_reader::read_episodes(
+            &mcap,
+            zson_record::mcap_reader::ReadOptions { images: true },
+        )
+        .unwrap();
+        eps[0]
+            .steps
+            .iter()
+            .map(|s| match &s.rgb {
+                Some(zson_record::schema::ImageData::Jpeg { bytes, .. }) => bytes.len(),
+                other => panic!("expected a JPEG frame, got {other:?}"),
+            })
+            .collect::<Vec<_>>()
+    };
+    let (low, high) = (frames("10"), frames("95"));
+    assert_eq!(low.len(), high.len(), "the same episode");
+    let (low, high): (usize, usize) = (low.iter().sum(), high.iter().sum());
+    assert!(
+        3 * low < high,
+        "quality 10: {low} bytes of frames, 95: {high}"
+    );
+    let o = run(
+        EVAL,
+        &["--jpeg-quality", "0", "--out", dir.path().to_str().unwrap()],
+    );
+    assert!(
+        !o.status.success() && text(&o).contains("--jpeg-quality 0"),
+        "{}",
+        text(&o)
+    );
+}
+
 #[test]
 fn gen_writes_a_dataset_that_eval_runs_and_a_scene_with_pictures() {
     let dir = tempfile::tempdir().unwrap();

@@ -191,21 +191,51 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
     };
     assert_eq!(rgb[0]["format"], "jpeg");
     assert_eq!(rgb[0]["sha256"], sha256_hex(&first_jpeg).as_str());
+    // zstd chunks, each with the message indexes of its channels.
+    let chunks = py["chunks"].as_array().unwrap();
+    assert!(!chunks.is_empty());
+    for c in chunks {
+        assert_eq!(c["compression"], "zstd");
+        assert!(c["indexed_channels"].as_u64().unwrap() > 0, "{c}");
+    }
     // rerun's Python SDK, for a chosen episode (the last): images, poses and scalars.
     let chosen = eps.last().unwrap();
     let id = format!("{}/{}", chosen.start.scene_id, chosen.start.episode_id);
     let py = python("read_rrd.py", &[run.rrd.to_str().unwrap(), &id]);
-    assert_eq!(py["blueprint_views"], 11, "the blueprint's views");
+    assert_eq!(py["blueprint_views"], 12, "the blueprint's views");
     let recs = py["recordings"].as_array().unwrap();
     assert_eq!(recs.len(), episodes);
+    assert!(
+        recs.iter().all(|r| r["application_id"] == "zson_eval"),
+        "one application id: {recs:?}"
+    );
     let name = recs.iter().find(|r| r["id"] == id.as_str()).unwrap()["name"]
         .as_str()
         .unwrap()
         .to_string();
+    let told = [
+        chosen.start.scene_id.clone(),
+        format!("ep {}", chosen.start.episode_id),
+        chosen.start.goal.clone(),
+        chosen.outcome.outcome.clone(),
+    ];
     assert!(
-        name.contains(&chosen.start.scene_id) && name.contains(&chosen.outcome.outcome),
-        "recording name {name}"
+        told.iter().all(|t| name.contains(t.as_str())),
+        "recording name {name} should tell {told:?}"
     );
+    // No wall-clock timeline: the same run gives the same file.
+    assert_eq!(py["timelines"], serde_json::json!(["step"]));
+    assert_eq!(
+        py["reward_term_names"],
+        serde_json::json!(zson_record::schema::REWARD_TERMS)
+    );
+    let goal_image = match &chosen.start.goal_image {
+        Some(ImageData::Jpeg { bytes, .. } | ImageData::Png { bytes, .. }) => {
+            Value::from(sha256_hex(bytes))
+        }
+        _ => Value::Null,
+    };
+    assert_eq!(py["goal_image_sha256"], goal_image, "the goal image");
     let n = chosen.steps.len();
     assert_eq!(py["steps"].as_array().unwrap().len(), n);
     for (k, s) in chosen.steps.iter().enumerate() {
@@ -241,6 +271,33 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
                 py["goal_similarity"][k].as_f64().unwrap(),
                 f64::from(sim)
             ));
+        }
+        for (i, term) in s.reward_terms.iter().enumerate() {
+            assert!(
+                close(py["reward_terms"][k][i].as_f64().unwrap(), f64::from(*term)),
+                "reward term {i} at {k}"
+            );
+        }
+        // An image goal has a heading, so an angle to it.
+        if chosen.start.goal_rotation.is_some() {
+            assert!(close(
+                py["angle_to_goal"][k].as_f64().unwrap(),
+                f64::from(s.angle_to_goal)
+            ));
+        } else {
+            assert!(py["angle_to_goal"][k].is_null());
+        }
+        // The action log: the action, whether it collided, and the room it led to.
+        match &s.action_name {
+            Some(action) => {
+                let line = py["actions"][k].as_str().unwrap();
+                assert!(line.starts_with(action.as_str()), "{line}");
+                assert_eq!(line.contains("(collided)"), s.collided, "{line}");
+                if let Some(room) = &s.room {
+                    assert!(line.ends_with(&format!(" · {room}")), "{line}");
+                }
+            }
+            None => assert!(py["actions"][k].is_null()),
         }
     }
     // `rerun mcap convert` turns the MCAP into images and transforms.
@@ -484,17 +541,52 @@ fn resume_refuses_another_runs_files() {
     let dir = tempfile::tempdir().unwrap();
     let run = Run::new(dir.path(), "r");
     run.eval(&SMALL);
-    let o = Command::new(EVAL)
-        .args(run.args(&[&SMALL[..], &["--seed", "5", "--resume"]].concat()))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let t = text(&o);
-    assert!(
-        t.contains("episodes.parquet") && t.contains("different run"),
-        "{t}"
-    );
-    assert!(!t.contains("panicked"));
+    let files = [&run.rrd, &run.mcap, &run.table()];
+    let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(f).unwrap()).collect();
+    // Options that change the episodes, and options that change only what the files hold:
+    // each is named, with its value then and now.
+    assert_eq!(SMALL[6..], ["--max-steps", "50"]);
+    for (extra, told) in [
+        (
+            &["--max-steps", "50", "--seed", "5"][..],
+            &["--seed 0 then, 5 now"][..],
+        ),
+        (
+            &[
+                "--max-steps",
+                "30",
+                "--goal-encoder",
+                "none",
+                "--jpeg-quality",
+                "50",
+            ][..],
+            &[
+                "--max-steps 50 then, 30 now",
+                "--goal-encoder concept then, none now",
+                "--jpeg-quality 85 then, 50 now",
+            ][..],
+        ),
+    ] {
+        let o = Command::new(EVAL)
+            .args(run.args(&[&SMALL[..6], extra, &["--resume"]].concat()))
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let t = text(&o);
+        assert!(
+            t.contains("episodes.parquet") && t.contains("other options"),
+            "{t}"
+        );
+        for needle in told {
+            assert!(t.contains(needle), "{extra:?}: {t}");
+        }
+        assert!(!t.contains("panicked"));
+        let after: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(f).unwrap()).collect();
+        assert!(
+            after == before,
+            "{extra:?}: a refused resume changed the files"
+        );
+    }
 }
 
 #[test]

@@ -156,7 +156,7 @@ fn main() -> ExitCode {
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("zson-analyze: error: {e:#}");
+            eprintln!("zson-analyze: error: {}", zson::report::error_text(&e));
             ExitCode::FAILURE
         }
     }

@@ -1,6 +1,6 @@
 //! zson-eval: run an agent over a set of episodes, print how it did, and record every step.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
@@ -133,7 +133,7 @@ fn parse_shard(s: &str) -> Result<(usize, usize)> {
 }
 
 /// Refuses an output file that cannot be written, before any episode runs.
-fn check_writable(path: &std::path::Path, flag: &str, ext: &str) -> Result<()> {
+fn check_writable(path: &Path, flag: &str, ext: &str) -> Result<()> {
     if path.extension().and_then(|e| e.to_str()) != Some(ext) {
         bail!(
             "{flag} {}: expected a path ending in .{ext}",
@@ -146,23 +146,53 @@ fn check_writable(path: &std::path::Path, flag: &str, ext: &str) -> Result<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
+        .unwrap_or(Path::new("."));
+    check_folder(dir, flag, path)?;
+    if path.exists() {
+        // Opened without truncating: a file that cannot be replaced is refused untouched.
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .with_context(|| format!("{flag} {}: cannot be written", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Refuses `dir` (the folder of `named`, given to `flag`) unless files can be made there, or
+/// in its nearest existing folder when it is still to be made.
+fn check_folder(dir: &Path, flag: &str, named: &Path) -> Result<()> {
     let mut existing = dir;
     while !existing.exists() {
-        existing = existing.parent().unwrap_or(std::path::Path::new("."));
+        existing = existing
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
     }
-    if !existing.is_dir()
-        || std::fs::metadata(existing)
-            .map(|m| m.permissions().readonly())
-            .unwrap_or(true)
-    {
+    if !existing.is_dir() {
         bail!(
-            "{flag} {}: its folder {} is not writable",
-            path.display(),
+            "{flag} {}: {} is a file, expected a folder",
+            named.display(),
             existing.display()
         );
     }
-    Ok(())
+    can_create_in(existing).with_context(|| {
+        format!(
+            "{flag} {}: cannot write in the folder {}",
+            named.display(),
+            existing.display()
+        )
+    })
+}
+
+/// Makes a file in `dir` and removes it. Permission bits alone say too little: root passes them,
+/// and read-only mounts and kernel file systems (`/proc`, `/sys`) refuse whatever they say.
+fn can_create_in(dir: &Path) -> std::io::Result<()> {
+    let probe = dir.join(format!(".zson-eval-probe-{}", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)?;
+    std::fs::remove_file(&probe)
 }
 
 /// A built-in dataset name: `<task>-<split>`.
@@ -222,6 +252,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
     if a.out.exists() && !a.out.is_dir() {
         bail!("--out {}: is a file, expected a folder", a.out.display());
     }
+    check_folder(&a.out, "--out", &a.out)?;
     if a.argmax && a.agent != "semnav" {
         bail!(
             "--argmax: only --agent semnav takes it (got --agent {})",
@@ -287,7 +318,7 @@ fn main() -> ExitCode {
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("zson-eval: error: {e:#}");
+            eprintln!("zson-eval: error: {}", zson::report::error_text(&e));
             ExitCode::FAILURE
         }
     }
@@ -313,23 +344,36 @@ fn run(args: &Args) -> Result<()> {
     bar.set_message("generating episodes");
     let start = std::time::Instant::now();
     let mut steps = 0u64;
-    let mut first: Option<usize> = None;
-    let results = eval::run(&opts, |done, total, res| {
+    let results = eval::run(&opts, |p| {
+        let (done, total, res) = (p.done, p.total, p.results);
         bar.set_length(total as u64);
         bar.set_position(done as u64);
-        // Episodes carried over by --resume are not this process's work.
-        if first.is_some() {
+        if done == p.resumed {
+            // Episodes carried over by --resume are not this process's work, nor its pace.
+            bar.reset_eta();
+        } else {
             steps += u64::from(res.last().map_or(0, |r| r.outcome.num_steps));
         }
-        first.get_or_insert(done);
         let n = res.len() as f32;
         let sr = res.iter().map(|r| r.outcome.success).sum::<f32>() / n;
         let spl = res.iter().map(|r| r.outcome.spl).sum::<f32>() / n;
-        let sps = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
+        let elapsed = start.elapsed();
+        let sps = steps as f64 / elapsed.as_secs_f64().max(1e-9);
         let msg = format!("SR {:.1}%  SPL {:.3}  {:.0} steps/s", 100.0 * sr, spl, sps);
         // Without a terminal (nohup, batch jobs) the bar is hidden: a line every tenth of the run.
         if bar.is_hidden() && (done % total.div_ceil(10).max(1) == 0 || done == total) {
-            eprintln!("zson-eval: {done}/{total} episodes  {msg}");
+            // Time left at this process's pace so far.
+            let left = (done > p.resumed).then(|| {
+                let each = elapsed / (done - p.resumed) as u32;
+                format!(
+                    "  ({} left)",
+                    indicatif::HumanDuration(each * (total - done) as u32)
+                )
+            });
+            eprintln!(
+                "zson-eval: {done}/{total} episodes  {msg}{}",
+                left.unwrap_or_default()
+            );
         }
         bar.set_message(msg);
     })?;

@@ -89,7 +89,7 @@ fn main() -> ExitCode {
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("zson-gen: error: {e:#}");
+            eprintln!("zson-gen: error: {}", zson::report::error_text(&e));
             ExitCode::FAILURE
         }
     }

@@ -214,7 +214,7 @@ fn main() -> ExitCode {
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("zson-train: error: {e:#}");
+            eprintln!("zson-train: error: {}", zson::report::error_text(&e));
             ExitCode::FAILURE
         }
     }

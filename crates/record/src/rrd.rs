@@ -24,7 +24,7 @@ use rerun::external::re_sdk_types::blueprint::components as bpc;
 use rerun::log::{Chunk, ChunkId, LogMsg, RowId};
 use rerun::{AsComponents, EntityPath, StoreId, StoreKind, TimePoint, Timeline};
 
-use crate::schema::{EpisodeRecord, EpisodeStart, ImageData};
+use crate::schema::{EpisodeRecord, EpisodeStart, ImageData, REWARD_TERMS};
 
 /// Rows in one chunk at most (images make rows large; the viewer streams chunks).
 pub const ROWS_PER_CHUNK: usize = 64;
@@ -52,6 +52,10 @@ pub mod paths {
     pub const SIMILARITY: &str = "metrics/goal_similarity";
     /// The policy's value estimate.
     pub const VALUE: &str = "metrics/value";
+    /// Angle to the goal's heading (ImageNav), radians.
+    pub const ANGLE: &str = "metrics/angle_to_goal";
+    /// The reward's terms, one series each (named by [`crate::schema::REWARD_TERMS`]).
+    pub const REWARD_TERMS: &str = "reward_terms";
     /// The action log.
     pub const ACTIONS: &str = "actions";
 }
@@ -319,7 +323,12 @@ impl ChunkLog {
     fn row_at(&mut self, entity: EntityPath, tp: TimePoint, arch: &dyn AsComponents) {
         let row_id = RowId::from_tuid(self.ids.next());
         let batches = arch.as_serialized_batches();
-        let i = match self.open.iter().position(|(e, _)| *e == entity) {
+        // A chunk's rows are all static or all on the timeline: an entity with both (a series'
+        // static names and its values) has a chunk of each.
+        let is_static = tp.is_static();
+        let i = match self.open.iter().position(|(e, rows)| {
+            *e == entity && rows.first().is_some_and(|r| r.1.is_static() == is_static)
+        }) {
             Some(i) => i,
             None => {
                 self.open.push((entity, Vec::new()));
@@ -751,6 +760,13 @@ fn episode_messages(
         .with_camera_xyz(rerun::components::ViewCoordinates::RUB)
         .with_image_plane_distance(0.3),
     );
+    log.row(
+        paths::REWARD_TERMS,
+        None,
+        &rerun::SeriesLines::new().with_names(REWARD_TERMS),
+    );
+    // Only an image goal has a heading (ObjectNav's angle is always 0).
+    let has_heading = start.goal_rotation.is_some();
     let mut prev: Option<[f32; 3]> = None;
     for s in &ep.steps {
         let t = Some(i64::from(s.step));
@@ -797,11 +813,23 @@ fn episode_messages(
             t,
             &rerun::Scalars::single(f64::from(s.reward)),
         );
+        log.row(
+            paths::REWARD_TERMS,
+            t,
+            &rerun::Scalars::new(s.reward_terms.map(f64::from)),
+        );
         if s.distance_to_goal.is_finite() {
             log.row(
                 paths::DISTANCE,
                 t,
                 &rerun::Scalars::single(f64::from(s.distance_to_goal)),
+            );
+        }
+        if has_heading {
+            log.row(
+                paths::ANGLE,
+                t,
+                &rerun::Scalars::single(f64::from(s.angle_to_goal)),
             );
         }
         if let Some(v) = s.goal_visible {
@@ -821,7 +849,12 @@ fn episode_messages(
             log.row("policy/action_probs", t, &rerun::BarChart::new(p.to_vec()));
         }
         if let Some(name) = &s.action_name {
-            let text = format!("{name}{}", if s.collided { " (collided)" } else { "" });
+            // The room the agent is in after the action: where a wrong turn took it.
+            let text = format!(
+                "{name}{}{}",
+                if s.collided { " (collided)" } else { "" },
+                s.room.as_ref().map_or(String::new(), |r| format!(" · {r}"))
+            );
             log.row(paths::ACTIONS, t, &rerun::TextLog::new(text));
         }
     }
@@ -1000,6 +1033,13 @@ fn layout() -> Part {
                         Vec::new(),
                         vec![
                             v("TextLog", "actions", "actions", &["+ $origin/**"], false),
+                            v(
+                                "TimeSeries",
+                                "reward terms",
+                                paths::REWARD_TERMS,
+                                &["+ $origin"],
+                                false,
+                            ),
                             v(
                                 "TextDocument",
                                 "goal",

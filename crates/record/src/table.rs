@@ -249,7 +249,12 @@ pub struct TableWriter {
     /// The table's arrow schema and its parquet form, the same for every rewrite.
     schema: ArrowSchema,
     parquet: SchemaDescriptor,
+    /// The run's options, kept in the file's metadata under [`RUN_KEY`] (see [`Self::with_run`]).
+    run: Option<String>,
 }
+
+/// The key of the file metadata that holds the options of the run that wrote the table.
+pub const RUN_KEY: &str = "zson:run";
 
 impl TableWriter {
     /// A writer of the table at `path` that holds `rows` already (nothing is written yet).
@@ -284,11 +289,25 @@ impl TableWriter {
             kept_rows: 0,
             schema,
             parquet,
+            run: None,
         };
         w.keep()?;
         // A resumed run's rows of full groups are gone; their room goes too.
         w.rows.shrink_to_fit();
         Ok(w)
+    }
+
+    /// The writer with `run`, the options of the run that writes the table, kept in the file's
+    /// metadata under [`RUN_KEY`] (read back by [`read_run`]), so that a resumed run can be
+    /// refused when its options differ.
+    pub fn with_run(mut self, run: impl Into<String>) -> Self {
+        self.run = Some(run.into());
+        self
+    }
+
+    /// The run's options it writes, if any (see [`Self::with_run`]).
+    pub fn run(&self) -> Option<&str> {
+        self.run.as_deref()
     }
 
     /// The file it writes.
@@ -375,6 +394,7 @@ impl TableWriter {
             self.group,
             &self.sealed,
             last,
+            self.run.as_deref(),
         )
         .map_err(pe)?;
         std::io::Write::flush(&mut file).map_err(io)?;
@@ -467,15 +487,29 @@ impl polars_parquet::write::FallibleStreamingIterator for KeptPages<'_> {
 type ColumnPages = [Vec<KeptPage>];
 
 /// Writes a parquet file of schema `schema`: the kept row groups (`group` rows each), then
-/// `last` (row count, each column's kept pages and each column's pages after them), if any.
+/// `last` (row count, each column's kept pages and each column's pages after them), if any;
+/// `run` goes in the file's metadata under [`RUN_KEY`].
 fn write_parquet(
     out: &mut impl std::io::Write,
     schema: ArrowSchema,
     group: usize,
     kept: &[Vec<Vec<KeptPage>>],
     last: Option<(usize, &ColumnPages, &ColumnPages)>,
+    run: Option<&str>,
 ) -> PolarsResult<()> {
-    use polars_parquet::write::{DynIter, DynStreamingIterator, FileWriter};
+    use polars_parquet::write::{
+        DynIter, DynStreamingIterator, FileWriter, KeyValue, schema_to_metadata_key,
+    };
+    // Without a run, what polars writes by default: the arrow schema alone.
+    let metadata = run.map(|run| {
+        vec![
+            schema_to_metadata_key(&schema),
+            KeyValue {
+                key: RUN_KEY.to_string(),
+                value: Some(run.to_string()),
+            },
+        ]
+    });
     let mut writer = FileWriter::try_new(out, schema, write_options())?;
     let none: &ColumnPages = &[];
     let groups = kept.iter().map(|pages| (group, pages.as_slice(), none));
@@ -489,8 +523,28 @@ fn write_parquet(
         }));
         writer.write(rows as u64, columns)?;
     }
-    writer.end(None)?;
+    writer.end(metadata)?;
     Ok(())
+}
+
+/// The options of the run that wrote the table at `path` ([`TableWriter::with_run`]); `None`
+/// for a table written without them.
+pub fn read_run(path: &Path) -> Result<Option<String>, TableError> {
+    let mut file = File::open(path).map_err(|source| TableError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let metadata =
+        polars_parquet::read::read_metadata(&mut file).map_err(|source| TableError::Polars {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    Ok(metadata
+        .key_value_metadata()
+        .iter()
+        .flatten()
+        .find(|kv| kv.key == RUN_KEY)
+        .and_then(|kv| kv.value.clone()))
 }
 
 /// Reads a table written by [`write_table`].
@@ -669,6 +723,49 @@ mod tests {
                 .collect()
             })
             .collect()
+    }
+
+    #[test]
+    fn the_run_s_options_are_kept_in_the_file_metadata() {
+        let dir = tempfile::tempdir().unwrap();
+        let (with, without) = (
+            dir.path().join("with.parquet"),
+            dir.path().join("w.parquet"),
+        );
+        let run = r#"{"max-steps":500,"seed":7}"#;
+        let mut w = TableWriter::new(&with, Vec::new()).unwrap().with_run(run);
+        let all = rows(3);
+        for r in &all {
+            w.push(r.clone()).unwrap();
+        }
+        assert_eq!(read_run(&with).unwrap().as_deref(), Some(run));
+        assert_eq!(read_table(&with).unwrap(), all);
+        // A resumed writer, started with the rows found, writes the same file.
+        let again = dir.path().join("again.parquet");
+        TableWriter::new(&again, all[..2].to_vec())
+            .unwrap()
+            .with_run(run)
+            .push(all[2].clone())
+            .unwrap();
+        assert_eq!(
+            std::fs::read(&again).unwrap(),
+            std::fs::read(&with).unwrap()
+        );
+        // Without a run, the metadata polars writes by default, and none read back.
+        write_table(&without, &all).unwrap();
+        assert_eq!(read_run(&without).unwrap(), None);
+        assert_eq!(read_table(&without).unwrap(), all);
+        let meta = |p: &Path| {
+            ParquetReader::new(File::open(p).unwrap())
+                .get_metadata()
+                .unwrap()
+                .key_value_metadata()
+                .clone()
+                .unwrap_or_default()
+        };
+        let keys = |p: &Path| meta(p).into_iter().map(|kv| kv.key).collect::<Vec<_>>();
+        assert_eq!(keys(&without), ["ARROW:schema"]);
+        assert_eq!(keys(&with), ["ARROW:schema", RUN_KEY]);
     }
 
     #[test]
