@@ -50,7 +50,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("eval_random_config_a");
     g.sample_size(10);
     // The random agent stops after four steps on average, so its episodes are mostly setup;
-    // the oracle's (about 40 steps) show the per-step cost of recording.
+    // the oracle's (about 58 steps) show the per-step cost of recording.
     // Both cores of the 2-core machine: the files are the same for any thread count.
     for (agent, name, record, threads) in [
         ("random", "random/no_recording", false, 1),

@@ -111,26 +111,45 @@ impl EvalOptions {
     }
 
     /// The options that decide a run's episodes and what its files hold (all but the thread
-    /// count and where the files go), as JSON under the flags' names. The table keeps them
-    /// ([`TableWriter::with_run`]), and `--resume` refuses a run whose options differ.
-    pub fn run_options(&self) -> serde_json::Value {
-        serde_json::json!({
-            "dataset": self.dataset.as_ref().map(|d| d.display().to_string()),
-            "task": self.task.name(),
-            "split": self.split.name(),
-            "episodes": self.episodes,
-            "agent": self.agent_label(),
-            "checkpoint": self.semnav_checkpoint().map(|c| c.display().to_string()),
-            "goal-encoder": self.goal_encoder,
-            "config": self.config.name,
-            "seed": self.seed,
-            "max-steps": self.max_steps,
-            "categories": self.categories.iter().map(|c| c.name()).collect::<Vec<_>>(),
-            "shard": self.shard.map(|(k, n)| format!("{k}/{n}")),
-            "jpeg-quality": self.jpeg_quality,
-            "raw-rgb": self.raw_rgb,
-            "depth": self.depth,
-        })
+    /// count and where the files go), under the flags' names, with the values as given (a
+    /// `--dataset` path as typed, no `--checkpoint` for the shipped one). The table keeps them
+    /// ([`TableWriter::with_run`]), and `--resume` refuses a run whose options differ. A map in
+    /// key order, so that the text the table keeps does not depend on serde_json's features.
+    pub fn run_options(&self) -> BTreeMap<&'static str, serde_json::Value> {
+        use serde_json::json;
+        BTreeMap::from([
+            (
+                "dataset",
+                json!(self.dataset.as_ref().map(|d| d.display().to_string())),
+            ),
+            ("task", json!(self.task.name())),
+            ("split", json!(self.split.name())),
+            ("episodes", json!(self.episodes)),
+            ("agent", json!(self.agent)),
+            ("argmax", json!(self.argmax)),
+            (
+                "checkpoint",
+                json!(self.checkpoint.as_ref().map(|c| c.display().to_string())),
+            ),
+            ("goal-encoder", json!(self.goal_encoder)),
+            ("config", json!(self.config.name)),
+            ("seed", json!(self.seed)),
+            ("max-steps", json!(self.max_steps)),
+            (
+                "categories",
+                json!(self.categories.iter().map(|c| c.name()).collect::<Vec<_>>()),
+            ),
+            ("shard", json!(self.shard.map(|(k, n)| format!("{k}/{n}")))),
+            ("jpeg-quality", json!(self.jpeg_quality)),
+            ("raw-rgb", json!(self.raw_rgb)),
+            ("depth", json!(self.depth)),
+        ])
+    }
+
+    /// [`Self::run_options`] as the JSON text the table keeps.
+    pub fn run_options_text(&self) -> String {
+        // A map of strings to JSON values always serialises.
+        serde_json::to_string(&self.run_options()).unwrap_or_default()
     }
 
     /// Whether any sink needs images.
@@ -166,6 +185,9 @@ pub struct Progress<'a> {
     pub resumed: usize,
     /// Every finished episode so far, in run order.
     pub results: &'a [EpisodeResult],
+    /// When this process started running episodes (after building the episode list, and for
+    /// `--resume` after copying the episodes done): the pace is this process's from then.
+    pub running_since: std::time::Instant,
 }
 
 /// An episode of the plan. Houses are not kept: workers rebuild each from its scene id when
@@ -595,11 +617,23 @@ fn create_parent(path: &Path, flag: &str) -> Result<()> {
 }
 
 impl Sinks {
-    /// Creates every file the options name (truncating them). When one cannot be made, those
-    /// made before it are removed: a run that never started leaves no recording behind.
+    /// Creates every file the options name (truncating them; a table left by an earlier run is
+    /// removed). When one cannot be made, those made before it are removed, and a new one it
+    /// made partly: a run that never started leaves no recording behind.
     pub fn create(opts: &EvalOptions) -> Result<Self> {
+        Self::create_keeping(opts, false)
+    }
+
+    /// As [`Self::create`], but the table stays as it is until [`Self::set_rows`] replaces it:
+    /// `--resume` copies the recordings back first, and a resume killed while copying must
+    /// find the table again.
+    pub fn reopen(opts: &EvalOptions) -> Result<Self> {
+        Self::create_keeping(opts, true)
+    }
+
+    fn create_keeping(opts: &EvalOptions, keep_table: bool) -> Result<Self> {
         let mut made: Vec<PathBuf> = Vec::new();
-        let sinks = Self::create_each(opts, &mut made);
+        let sinks = Self::create_each(opts, keep_table, &mut made);
         if sinks.is_err() {
             for p in &made {
                 // Best effort: the error that stopped the run is the one to report.
@@ -609,14 +643,22 @@ impl Sinks {
         sinks
     }
 
-    /// [`Self::create`]'s work, noting in `made` each file it made.
-    fn create_each(opts: &EvalOptions, made: &mut Vec<PathBuf>) -> Result<Self> {
+    /// [`Self::create`]'s work, noting in `made` each file it made (a new one before it is
+    /// written, so that a file made partly is noted too; one that was there, once its writer
+    /// has replaced it).
+    fn create_each(opts: &EvalOptions, keep_table: bool, made: &mut Vec<PathBuf>) -> Result<Self> {
         let rrd = match &opts.record {
             Some(p) => {
                 create_parent(p, "--record")?;
+                let existed = p.exists();
+                if !existed {
+                    made.push(p.clone());
+                }
                 let w = RrdWriter::create(p, APPLICATION_ID)
                     .with_context(|| format!("--record {}", p.display()))?;
-                made.push(p.clone());
+                if existed {
+                    made.push(p.clone());
+                }
                 Some(w)
             }
             None => None,
@@ -624,8 +666,14 @@ impl Sinks {
         let mcap = match &opts.mcap {
             Some(p) => {
                 create_parent(p, "--mcap")?;
+                let existed = p.exists();
+                if !existed {
+                    made.push(p.clone());
+                }
                 let w = McapWriter::create(p).with_context(|| format!("--mcap {}", p.display()))?;
-                made.push(p.clone());
+                if existed {
+                    made.push(p.clone());
+                }
                 Some(w)
             }
             None => None,
@@ -634,12 +682,16 @@ impl Sinks {
             Some(p) => {
                 create_parent(&p, "--out")?;
                 // A stale table from an earlier run would look like this run's.
-                match std::fs::remove_file(&p) {
-                    Ok(()) => {}
-                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                    Err(e) => return Err(e).with_context(|| format!("--out: {}", p.display())),
+                if !keep_table {
+                    match std::fs::remove_file(&p) {
+                        Ok(()) => {}
+                        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                        Err(e) => {
+                            return Err(e).with_context(|| format!("--out: {}", p.display()));
+                        }
+                    }
                 }
-                Some(TableWriter::new(&p, Vec::new())?.with_run(opts.run_options().to_string()))
+                Some(TableWriter::new(&p, Vec::new())?.with_run(opts.run_options_text()))
             }
             None => None,
         };
@@ -824,12 +876,14 @@ pub fn run_planned(
     let mut sinks = Sinks::create_or_resume(opts, plan)?;
     let mut results: Vec<EpisodeResult> = sinks.done.clone();
     let first = results.len();
+    let running_since = std::time::Instant::now();
     if first > 0 {
         progress(Progress {
             done: first,
             total,
             resumed: first,
             results: &results,
+            running_since,
         });
     }
     let threads = opts.threads.clamp(1, (total - first).max(1));
@@ -948,6 +1002,7 @@ pub fn run_planned(
                     total,
                     resumed: first,
                     results: &results,
+                    running_since,
                 });
             }
         }
@@ -1104,5 +1159,48 @@ mod tests {
             assert_eq!(keys(&got), keys(&want), "{rare:?} on {threads} threads");
             assert!(got == want, "{rare:?} on {threads} threads");
         }
+    }
+
+    #[test]
+    fn recordings_made_before_one_that_cannot_be_made_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut opts = options(TaskKind::ImageNav, 1, 1);
+        opts.record = Some(dir.path().join("r.rrd"));
+        // sysfs takes no new file, for root too.
+        opts.mcap = Some(PathBuf::from("/sys/kernel/zson.mcap"));
+        opts.out = Some(dir.path().join("out"));
+        let e = Sinks::create(&opts).err().expect("the MCAP cannot be made");
+        assert!(
+            format!("{e:#}").contains("--mcap /sys/kernel/zson.mcap"),
+            "{e:#}"
+        );
+        assert!(!dir.path().join("r.rrd").exists(), "the .rrd is left");
+        assert!(!dir.path().join("out").join(TABLE_FILE).exists());
+    }
+
+    #[test]
+    fn run_options_are_the_flags_as_given_in_key_order() {
+        let mut opts = options(TaskKind::ImageNav, 3, 2);
+        let text = opts.run_options_text();
+        let keys: Vec<String> =
+            serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(&text)
+                .unwrap()
+                .keys()
+                .cloned()
+                .collect();
+        let mut sorted = keys.clone();
+        sorted.sort();
+        assert_eq!(keys, sorted, "{text}");
+        assert!(
+            text.starts_with(r#"{"agent":"random","argmax":false,"categories":["#),
+            "{text}"
+        );
+        // The thread count and the files' places are not the run's options.
+        opts.threads = 1;
+        opts.out = Some(PathBuf::from("elsewhere"));
+        opts.record = Some(PathBuf::from("elsewhere.rrd"));
+        assert_eq!(opts.run_options_text(), text);
+        opts.max_steps = 30;
+        assert_ne!(opts.run_options_text(), text);
     }
 }

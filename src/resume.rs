@@ -5,6 +5,7 @@
 //! that many episodes; the run then goes on with the rest. A run killed while resuming leaves the
 //! `.resume` copy, which the next `--resume` starts from, so nothing recorded is ever lost.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -34,31 +35,32 @@ fn move_aside(path: &Path, flag: &str) -> Result<PathBuf> {
 }
 
 /// Refuses to resume with options other than those the interrupted run kept in its table
-/// (`recorded`), naming each that differs: the finished files must be those of one run.
-fn check_same_options(recorded: &str, now: &serde_json::Value, table: &Path) -> Result<()> {
-    let then: serde_json::Value = serde_json::from_str(recorded).with_context(|| {
-        format!(
-            "--resume: {}: its run's options are not JSON",
-            table.display()
-        )
-    })?;
-    let keys: std::collections::BTreeSet<&String> = [&then, now]
-        .into_iter()
-        .filter_map(serde_json::Value::as_object)
-        .flat_map(|o| o.keys())
-        .collect();
+/// (`recorded`), naming each that differs: the finished files must be those of one run. An
+/// option the recorded ones lack came after that table was written, and is not held against it.
+fn check_same_options(
+    recorded: &str,
+    now: &BTreeMap<&'static str, serde_json::Value>,
+    table: &Path,
+) -> Result<()> {
+    let then: BTreeMap<String, serde_json::Value> =
+        serde_json::from_str(recorded).with_context(|| {
+            format!(
+                "--resume: {}: its run's options are not a JSON object",
+                table.display()
+            )
+        })?;
     let show = |v: Option<&serde_json::Value>| match v {
         None | Some(serde_json::Value::Null) => "none".to_string(),
         Some(serde_json::Value::String(s)) => s.clone(),
         Some(v) => v.to_string(),
     };
-    let differ: Vec<String> = keys
-        .into_iter()
-        .filter(|k| then.get(k.as_str()) != now.get(k.as_str()))
-        .map(|k| {
+    let differ: Vec<String> = then
+        .iter()
+        .filter(|(k, v)| now.get(k.as_str()) != Some(*v))
+        .map(|(k, v)| {
             format!(
                 "--{k} {} then, {} now",
-                show(then.get(k.as_str())),
+                show(Some(v)),
                 show(now.get(k.as_str()))
             )
         })
@@ -130,7 +132,7 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
     for (p, flag) in &sources {
         moved.push(move_aside(p, flag)?);
     }
-    let mut sinks = Sinks::create(opts)?;
+    let mut sinks = Sinks::reopen(opts)?;
     let want: Vec<(String, String)> = rows
         .iter()
         .map(|r| (r.scene_id.clone(), r.episode_id.clone()))

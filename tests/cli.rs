@@ -204,7 +204,12 @@ fn a_folder_that_takes_no_files_is_refused_before_any_file_is_made() {
             b"an earlier recording",
             "{args:?} touched --record"
         );
-        assert!(!out.join("episodes.parquet").exists() && !out.join("summary.json").exists());
+        // Nothing made: the folder holds the earlier recording alone.
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["r.rrd"], "{args:?}");
     }
 }
 

@@ -537,6 +537,102 @@ fn a_file_cut_inside_the_chunk_being_written_reads_back_in_rust_python_and_analy
 }
 
 #[test]
+fn a_table_from_before_the_options_were_kept_still_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = Run::new(dir.path(), "whole");
+    whole.eval(&SMALL);
+    // An interrupted run of the same options whose table, as tables were written before the
+    // run's options were kept, has no `zson:run`: five episodes done.
+    let cut = Run::new(dir.path(), "cut");
+    cut.eval(&SMALL);
+    let rows = read_table(&cut.table()).unwrap();
+    zson_record::table::write_table(&cut.table(), &rows[..5]).unwrap();
+    assert_eq!(zson_record::table::read_run(&cut.table()).unwrap(), None);
+    cut.eval(&[&SMALL[..], &["--resume"]].concat());
+    assert!(cut.bytes() == whole.bytes(), "the resumed files differ");
+}
+
+#[test]
+fn a_resume_killed_while_copying_starts_again_from_the_copies() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = Run::new(dir.path(), "whole");
+    whole.eval(&SMALL);
+    // What a resume killed while copying leaves: each recording moved aside to `.resume`, its
+    // copy begun, and the table as it was (five episodes done).
+    let cut = Run::new(dir.path(), "cut");
+    cut.eval(&SMALL);
+    let rows = read_table(&cut.table()).unwrap();
+    zson_record::table::TableWriter::new(&cut.table(), rows[..5].to_vec())
+        .unwrap()
+        .with_run(
+            zson_record::table::read_run(&whole.table())
+                .unwrap()
+                .unwrap(),
+        )
+        .write()
+        .unwrap();
+    let table = std::fs::read(cut.table()).unwrap();
+    for f in [&cut.rrd, &cut.mcap] {
+        let mut aside = f.as_os_str().to_owned();
+        aside.push(".resume");
+        std::fs::rename(f, &aside).unwrap();
+        let copied = std::fs::read(&aside).unwrap();
+        std::fs::write(f, &copied[..copied.len() / 10]).unwrap();
+    }
+    // A resume that stops while copying (here: a copy holding too few episodes) leaves the
+    // table as it found it, so that the next one starts from the copies again.
+    let aside = |f: &PathBuf| {
+        let mut a = f.as_os_str().to_owned();
+        a.push(".resume");
+        PathBuf::from(a)
+    };
+    let rrd_copy = std::fs::read(aside(&cut.rrd)).unwrap();
+    std::fs::write(aside(&cut.rrd), &rrd_copy[..rrd_copy.len() / 20]).unwrap();
+    let o = Command::new(EVAL)
+        .args(cut.args(&[&SMALL[..], &["--resume"]].concat()))
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "{}", text(&o));
+    assert_eq!(std::fs::read(cut.table()).unwrap(), table, "{}", text(&o));
+    std::fs::write(aside(&cut.rrd), &rrd_copy).unwrap();
+    cut.eval(&[&SMALL[..], &["--resume"]].concat());
+    assert!(cut.bytes() == whole.bytes(), "the resumed files differ");
+    for f in [&cut.rrd, &cut.mcap] {
+        let mut aside = f.as_os_str().to_owned();
+        aside.push(".resume");
+        assert!(!Path::new(&aside).exists(), "{aside:?} is left");
+    }
+}
+
+#[test]
+fn a_damaged_table_is_refused_by_resume_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Run::new(dir.path(), "r");
+    run.eval(&SMALL);
+    std::fs::write(run.table(), b"PAR1 not a table PAR1\n").unwrap();
+    let o = Command::new(EVAL)
+        .args(run.args(&[&SMALL[..], &["--resume"]].concat()))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let t = text(&o);
+    let table = run.table().display().to_string();
+    let error = t.lines().find(|l| l.starts_with("zson-eval: error:"));
+    assert_eq!(
+        error,
+        Some(
+            format!(
+                "zson-eval: error: --resume: reading {table}: {table}: parquet: File out of \
+                 specification: The file must end with PAR1"
+            )
+            .as_str()
+        ),
+        "{t}"
+    );
+    assert!(!t.contains("panicked"), "{t}");
+}
+
+#[test]
 fn resume_refuses_another_runs_files() {
     let dir = tempfile::tempdir().unwrap();
     let run = Run::new(dir.path(), "r");

@@ -187,12 +187,26 @@ fn check_folder(dir: &Path, flag: &str, named: &Path) -> Result<()> {
 /// Makes a file in `dir` and removes it. Permission bits alone say too little: root passes them,
 /// and read-only mounts and kernel file systems (`/proc`, `/sys`) refuse whatever they say.
 fn can_create_in(dir: &Path) -> std::io::Result<()> {
-    let probe = dir.join(format!(".zson-eval-probe-{}", std::process::id()));
-    std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&probe)?;
-    std::fs::remove_file(&probe)
+    // Another name when one is taken: a probe left by a killed run must not block the folder.
+    let mut taken = None;
+    for n in 0..100 {
+        let probe = dir.join(format!(".zson-eval-probe-{}-{n}", std::process::id()));
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&probe)
+        {
+            Ok(_) => {
+                // The file could be made, which is what the run needs; failing to remove it
+                // again leaves an empty file, not a reason to refuse the run.
+                let _ = std::fs::remove_file(&probe);
+                return Ok(());
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => taken = Some(e),
+            Err(e) => return Err(e),
+        }
+    }
+    Err(taken.unwrap_or_else(|| std::io::Error::other("no probe name was free")))
 }
 
 /// A built-in dataset name: `<task>-<split>`.
@@ -342,7 +356,6 @@ fn run(args: &Args) -> Result<()> {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_message("generating episodes");
-    let start = std::time::Instant::now();
     let mut steps = 0u64;
     let results = eval::run(&opts, |p| {
         let (done, total, res) = (p.done, p.total, p.results);
@@ -357,7 +370,7 @@ fn run(args: &Args) -> Result<()> {
         let n = res.len() as f32;
         let sr = res.iter().map(|r| r.outcome.success).sum::<f32>() / n;
         let spl = res.iter().map(|r| r.outcome.spl).sum::<f32>() / n;
-        let elapsed = start.elapsed();
+        let elapsed = p.running_since.elapsed();
         let sps = steps as f64 / elapsed.as_secs_f64().max(1e-9);
         let msg = format!("SR {:.1}%  SPL {:.3}  {:.0} steps/s", 100.0 * sr, spl, sps);
         // Without a terminal (nohup, batch jobs) the bar is hidden: a line every tenth of the run.

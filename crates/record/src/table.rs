@@ -231,8 +231,9 @@ impl KeptPage {
 /// group's full pages, and the open group's rows (a full group's rows are not needed again).
 ///
 /// The file's bytes depend only on the rows (groups of [`ROW_GROUP_ROWS`], one page a column,
-/// then the rest in pages of [`PAGE_ROWS`] and the rows after them), so a resumed run, which
-/// starts a writer with the rows it found, ends with the same file.
+/// then the rest in pages of [`PAGE_ROWS`] and the rows after them) and the run's options
+/// ([`Self::with_run`]), so a resumed run, which starts a writer with the rows it found and the
+/// same options, ends with the same file.
 pub struct TableWriter {
     path: PathBuf,
     /// The rows of the open (last) group.
