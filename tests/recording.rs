@@ -536,16 +536,30 @@ fn a_file_cut_inside_the_chunk_being_written_reads_back_in_rust_python_and_analy
     assert_eq!(out["overall"]["success"]["n"], n, "{out}");
 }
 
+/// A finished run of `SMALL`, and a second one to cut back to an interrupted run's files, with
+/// the second's table rows.
+fn whole_and_cut(dir: &Path) -> (Run, Run, Vec<zson_record::table::EpisodeRow>) {
+    let whole = Run::new(dir, "whole");
+    whole.eval(&SMALL);
+    let cut = Run::new(dir, "cut");
+    cut.eval(&SMALL);
+    let rows = read_table(&cut.table()).unwrap();
+    (whole, cut, rows)
+}
+
+/// Where `--resume` keeps a recording while it copies it back.
+fn aside(f: &Path) -> PathBuf {
+    let mut a = f.as_os_str().to_owned();
+    a.push(".resume");
+    PathBuf::from(a)
+}
+
 #[test]
 fn a_table_from_before_the_options_were_kept_still_resumes() {
     let dir = tempfile::tempdir().unwrap();
-    let whole = Run::new(dir.path(), "whole");
-    whole.eval(&SMALL);
-    // An interrupted run of the same options whose table, as tables were written before the
-    // run's options were kept, has no `zson:run`: five episodes done.
-    let cut = Run::new(dir.path(), "cut");
-    cut.eval(&SMALL);
-    let rows = read_table(&cut.table()).unwrap();
+    let (whole, cut, rows) = whole_and_cut(dir.path());
+    // Five episodes done, in a table written as tables were before the run's options were
+    // kept: no `zson:run`.
     zson_record::table::write_table(&cut.table(), &rows[..5]).unwrap();
     assert_eq!(zson_record::table::read_run(&cut.table()).unwrap(), None);
     cut.eval(&[&SMALL[..], &["--resume"]].concat());
@@ -555,37 +569,25 @@ fn a_table_from_before_the_options_were_kept_still_resumes() {
 #[test]
 fn a_resume_killed_while_copying_starts_again_from_the_copies() {
     let dir = tempfile::tempdir().unwrap();
-    let whole = Run::new(dir.path(), "whole");
-    whole.eval(&SMALL);
+    let (whole, cut, rows) = whole_and_cut(dir.path());
     // What a resume killed while copying leaves: each recording moved aside to `.resume`, its
     // copy begun, and the table as it was (five episodes done).
-    let cut = Run::new(dir.path(), "cut");
-    cut.eval(&SMALL);
-    let rows = read_table(&cut.table()).unwrap();
+    let options = zson_record::table::read_run(&whole.table())
+        .unwrap()
+        .unwrap();
     zson_record::table::TableWriter::new(&cut.table(), rows[..5].to_vec())
         .unwrap()
-        .with_run(
-            zson_record::table::read_run(&whole.table())
-                .unwrap()
-                .unwrap(),
-        )
+        .with_run(options)
         .write()
         .unwrap();
     let table = std::fs::read(cut.table()).unwrap();
     for f in [&cut.rrd, &cut.mcap] {
-        let mut aside = f.as_os_str().to_owned();
-        aside.push(".resume");
-        std::fs::rename(f, &aside).unwrap();
-        let copied = std::fs::read(&aside).unwrap();
+        std::fs::rename(f, aside(f)).unwrap();
+        let copied = std::fs::read(aside(f)).unwrap();
         std::fs::write(f, &copied[..copied.len() / 10]).unwrap();
     }
     // A resume that stops while copying (here: a copy holding too few episodes) leaves the
     // table as it found it, so that the next one starts from the copies again.
-    let aside = |f: &PathBuf| {
-        let mut a = f.as_os_str().to_owned();
-        a.push(".resume");
-        PathBuf::from(a)
-    };
     let rrd_copy = std::fs::read(aside(&cut.rrd)).unwrap();
     std::fs::write(aside(&cut.rrd), &rrd_copy[..rrd_copy.len() / 20]).unwrap();
     let o = Command::new(EVAL)
@@ -598,9 +600,7 @@ fn a_resume_killed_while_copying_starts_again_from_the_copies() {
     cut.eval(&[&SMALL[..], &["--resume"]].concat());
     assert!(cut.bytes() == whole.bytes(), "the resumed files differ");
     for f in [&cut.rrd, &cut.mcap] {
-        let mut aside = f.as_os_str().to_owned();
-        aside.push(".resume");
-        assert!(!Path::new(&aside).exists(), "{aside:?} is left");
+        assert!(!aside(f).exists(), "{} is left", aside(f).display());
     }
 }
 
