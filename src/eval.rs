@@ -177,8 +177,6 @@ pub struct EpisodeResult {
 /// Where a run stands, as the progress callback sees it after each episode.
 #[derive(Debug, Clone, Copy)]
 pub struct Progress<'a> {
-    /// Episodes done, those carried over by `--resume` included.
-    pub done: usize,
     /// Episodes of the run.
     pub total: usize,
     /// Episodes carried over by `--resume` (not this process's work): the first of `results`.
@@ -188,6 +186,13 @@ pub struct Progress<'a> {
     /// When this process started running episodes (after building the episode list, and for
     /// `--resume` after copying the episodes done): the pace is this process's from then.
     pub running_since: std::time::Instant,
+}
+
+impl Progress<'_> {
+    /// Episodes done, those carried over by `--resume` included.
+    pub fn done(&self) -> usize {
+        self.results.len()
+    }
 }
 
 /// An episode of the plan. Houses are not kept: workers rebuild each from its scene id when
@@ -608,6 +613,30 @@ pub struct Sinks {
     table: Option<TableWriter>,
 }
 
+/// Makes the file `path` (given to `flag`) with `create`, its folder first, noting it in `made`:
+/// a new file before it is written, so that one made partly is noted too; one that was there once
+/// its writer has replaced it (a writer that could not open it has not touched it).
+fn make_file<W, E>(
+    path: &Path,
+    flag: &str,
+    made: &mut Vec<PathBuf>,
+    create: impl FnOnce(&Path) -> Result<W, E>,
+) -> Result<W>
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
+    create_parent(path, flag)?;
+    let existed = path.exists();
+    if !existed {
+        made.push(path.to_path_buf());
+    }
+    let w = create(path).with_context(|| format!("{flag} {}", path.display()))?;
+    if existed {
+        made.push(path.to_path_buf());
+    }
+    Ok(w)
+}
+
 fn create_parent(path: &Path, flag: &str) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
@@ -643,41 +672,22 @@ impl Sinks {
         sinks
     }
 
-    /// [`Self::create`]'s work, noting in `made` each file it made (a new one before it is
-    /// written, so that a file made partly is noted too; one that was there, once its writer
-    /// has replaced it).
+    /// [`Self::create`]'s work, noting in `made` each file it made.
     fn create_each(opts: &EvalOptions, keep_table: bool, made: &mut Vec<PathBuf>) -> Result<Self> {
-        let rrd = match &opts.record {
-            Some(p) => {
-                create_parent(p, "--record")?;
-                let existed = p.exists();
-                if !existed {
-                    made.push(p.clone());
-                }
-                let w = RrdWriter::create(p, APPLICATION_ID)
-                    .with_context(|| format!("--record {}", p.display()))?;
-                if existed {
-                    made.push(p.clone());
-                }
-                Some(w)
-            }
-            None => None,
-        };
-        let mcap = match &opts.mcap {
-            Some(p) => {
-                create_parent(p, "--mcap")?;
-                let existed = p.exists();
-                if !existed {
-                    made.push(p.clone());
-                }
-                let w = McapWriter::create(p).with_context(|| format!("--mcap {}", p.display()))?;
-                if existed {
-                    made.push(p.clone());
-                }
-                Some(w)
-            }
-            None => None,
-        };
+        let rrd = opts
+            .record
+            .as_deref()
+            .map(|p| {
+                make_file(p, "--record", made, |p| {
+                    RrdWriter::create(p, APPLICATION_ID)
+                })
+            })
+            .transpose()?;
+        let mcap = opts
+            .mcap
+            .as_deref()
+            .map(|p| make_file(p, "--mcap", made, McapWriter::create))
+            .transpose()?;
         let table = match opts.table_path() {
             Some(p) => {
                 create_parent(&p, "--out")?;
@@ -879,7 +889,6 @@ pub fn run_planned(
     let running_since = std::time::Instant::now();
     if first > 0 {
         progress(Progress {
-            done: first,
             total,
             resumed: first,
             results: &results,
@@ -998,7 +1007,6 @@ pub fn run_planned(
                 *written.lock().unwrap_or_else(|e| e.into_inner()) = expect;
                 room.notify_all();
                 progress(Progress {
-                    done: results.len(),
                     total,
                     resumed: first,
                     results: &results,

@@ -87,11 +87,9 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
             done: Vec::new(),
         });
     }
-    let rows = table::read_table(&table_path)
+    let (rows, recorded) = table::read_table_and_run(&table_path)
         .with_context(|| format!("--resume: reading {}", table_path.display()))?;
     // Tables written before the options were kept have none: their rows are checked below.
-    let recorded = table::read_run(&table_path)
-        .with_context(|| format!("--resume: reading {}", table_path.display()))?;
     if let Some(recorded) = recorded {
         check_same_options(&recorded, &opts.run_options(), &table_path)?;
     }

@@ -263,9 +263,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
     if let Some(m) = &a.mcap {
         check_writable(m, "--mcap", "mcap")?;
     }
-    if a.out.exists() && !a.out.is_dir() {
-        bail!("--out {}: is a file, expected a folder", a.out.display());
-    }
+    // Also refuses an --out that is a file.
     check_folder(&a.out, "--out", &a.out)?;
     if a.argmax && a.agent != "semnav" {
         bail!(
@@ -358,7 +356,7 @@ fn run(args: &Args) -> Result<()> {
     bar.set_message("generating episodes");
     let mut steps = 0u64;
     let results = eval::run(&opts, |p| {
-        let (done, total, res) = (p.done, p.total, p.results);
+        let (done, total, res) = (p.done(), p.total, p.results);
         bar.set_length(total as u64);
         bar.set_position(done as u64);
         if done == p.resumed {

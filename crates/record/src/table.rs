@@ -540,16 +540,27 @@ pub fn read_run(path: &Path) -> Result<Option<String>, TableError> {
             path: path.to_path_buf(),
             source,
         })?;
-    Ok(metadata
+    Ok(run_of(&metadata))
+}
+
+/// The run's options in a table's file metadata, if it has them.
+fn run_of(metadata: &polars_parquet::parquet::metadata::FileMetadata) -> Option<String> {
+    metadata
         .key_value_metadata()
         .iter()
         .flatten()
         .find(|kv| kv.key == RUN_KEY)
-        .and_then(|kv| kv.value.clone()))
+        .and_then(|kv| kv.value.clone())
 }
 
 /// Reads a table written by [`write_table`].
 pub fn read_table(path: &Path) -> Result<Vec<EpisodeRow>, TableError> {
+    read_table_and_run(path).map(|(rows, _)| rows)
+}
+
+/// Reads a table and the run's options it keeps ([`read_table`] and [`read_run`] in one read of
+/// its metadata).
+pub fn read_table_and_run(path: &Path) -> Result<(Vec<EpisodeRow>, Option<String>), TableError> {
     let pe = |source| TableError::Polars {
         path: path.to_path_buf(),
         source,
@@ -558,8 +569,10 @@ pub fn read_table(path: &Path) -> Result<Vec<EpisodeRow>, TableError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let df = ParquetReader::new(file).finish().map_err(pe)?;
-    from_frame(&df).map_err(pe)
+    let mut reader = ParquetReader::new(file);
+    let run = run_of(reader.get_metadata().map_err(pe)?);
+    let df = reader.finish().map_err(pe)?;
+    Ok((from_frame(&df).map_err(pe)?, run))
 }
 
 /// The rows of a frame with the table's columns.
