@@ -22,6 +22,7 @@ use zson_sim::task::Goal;
 fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> EvalOptions {
     EvalOptions {
         dataset: None,
+        scenes_dir: None,
         task: TaskKind::ImageNav,
         split: Split::Val,
         episodes: 40,

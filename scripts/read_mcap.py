@@ -3,8 +3,10 @@
 
 Usage: read_mcap.py PATH  -> prints JSON: per-topic message counts and schema names, every
 `/episode` and `/step` message (decoded JSON), for each image message its format/encoding, size
-and the SHA-256 of its bytes, the world->agent transforms, and from the summary each chunk's
-compression and the number of channels its message indexes cover. A file whose writer was killed
+and the SHA-256 of its bytes, the world->agent transforms, every other transform edge
+("parent->child": [translation, rotation xyzw] as first seen), and from the summary the topics of
+every channel declared and each chunk's compression and the number of channels its message
+indexes cover. A file whose writer was killed
 (no footer) is read linearly up to its torn tail; "torn" says whether one was met.
 """
 from __future__ import annotations
@@ -30,6 +32,7 @@ def main(argv: list[str]) -> int:
         except Exception:  # noqa: BLE001 - no footer: a killed writer
             summary = None
         if summary is not None:
+            out["channels"] = sorted(c.topic for c in summary.channels.values())
             out["chunks"] = [
                 {"compression": c.compression, "indexed_channels": len(c.message_index_offsets)}
                 for c in summary.chunk_indexes
@@ -59,6 +62,12 @@ def main(argv: list[str]) -> int:
                 elif schema.name == "foxglove.FrameTransform" and decoded.child_frame_id == "agent":
                     tr = decoded.translation
                     out["tf"].append([message.log_time, tr.x, tr.y, tr.z])
+                elif schema.name == "foxglove.FrameTransform":
+                    tr, q = decoded.translation, decoded.rotation
+                    edge = f"{decoded.parent_frame_id}->{decoded.child_frame_id}"
+                    out.setdefault("tf_edges", {}).setdefault(
+                        edge, [[tr.x, tr.y, tr.z], [q.x, q.y, q.z, q.w]]
+                    )
                 elif schema.name == "foxglove.SceneUpdate":
                     out.setdefault("scene_cubes", []).append(sum(len(e.cubes) for e in decoded.entities))
                 elif schema.name == "foxglove.CameraCalibration":

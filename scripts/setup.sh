@@ -9,9 +9,12 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${ZSON_VENV:-$root/.venv}"
 req="$root/scripts/requirements.txt"
+# habitat-lab, for the tests that load zson's datasets with habitat's own classes: installed
+# without its declared dependencies (see the file's header).
+habitat_req="$root/scripts/habitat-requirements.txt"
 stamp="$venv/.zson-setup"
 
-want="$(cat "$req"; echo "LIBTORCH=${LIBTORCH:-}")"
+want="$(cat "$req" "$habitat_req"; echo "LIBTORCH=${LIBTORCH:-}")"
 if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" && -x "$venv/bin/python" ]]; then
   exit 0
 fi
@@ -27,5 +30,6 @@ if [[ -n "${LIBTORCH:-}" ]]; then
   reqs=("$venv/requirements-no-torch.txt")
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "${reqs[0]}"
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps -r "$habitat_req"
 printf '%s' "$want" > "$stamp"
 echo "setup: done" >&2

@@ -314,6 +314,42 @@ pub fn triage_report(mcaps: &[PathBuf], out: &Path) -> Result<[PathBuf; 2]> {
     Ok(triage::write_report(out, &entries, episodes)?)
 }
 
+/// Writes the episodes of `mcaps` to the `.rrd` `out`, one recording per episode with zson's
+/// layout, and returns how many. The file is written beside `out` and renamed into place once
+/// whole, so an interrupted conversion leaves no `out` that looks complete.
+pub fn mcap_to_rrd(mcaps: &[PathBuf], out: &Path) -> Result<usize> {
+    if out.extension().and_then(|e| e.to_str()) != Some("rrd") {
+        bail!("--out {}: expected a path ending in .rrd", out.display());
+    }
+    let mut tmp = out.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("--out {}", out.display()))?;
+    }
+    let mut w = RrdWriter::create(&tmp, crate::eval::APPLICATION_ID)
+        .with_context(|| format!("--out {}", out.display()))?;
+    let mut n = 0u64;
+    let written = for_each_episode(mcaps, true, |_, ep| {
+        w.write(&ep, n)?;
+        n += 1;
+        Ok(())
+    })
+    .and_then(|()| {
+        if n == 0 {
+            bail!("no complete episode in {} file(s)", mcaps.len());
+        }
+        Ok(w.finish()?)
+    });
+    if let Err(e) = written {
+        // Best effort: the conversion's own error is the one to report.
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, out).with_context(|| format!("--out {}", out.display()))?;
+    Ok(n as usize)
+}
+
 /// The training curves `zson-analyze curves` draws: (CSV column, title, y axis).
 pub const CURVE_PLOTS: [(&str, &str, &str); 5] = [
     (

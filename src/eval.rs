@@ -24,7 +24,7 @@ use zson_record::schema::{
 use zson_record::table::{EpisodeRow, TableWriter};
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
-use zson_sim::dataset::{Dataset, TaskKind};
+use zson_sim::dataset::{Dataset, TaskKind, load_scene};
 use zson_sim::episodes::{imagenav_episodes, objectnav_episodes};
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geom::{Vec2, heading_quaternion};
@@ -51,6 +51,9 @@ pub const TABLE_FILE: &str = "episodes.parquet";
 pub struct EvalOptions {
     /// Episodes from a dataset file instead of generated ones.
     pub dataset: Option<PathBuf>,
+    /// With a dataset: the folder its houses' scene files are read from (else each house is
+    /// rebuilt from its id).
+    pub scenes_dir: Option<PathBuf>,
     /// The task of generated episodes.
     pub task: TaskKind,
     /// Split of generated houses.
@@ -117,7 +120,7 @@ impl EvalOptions {
     /// key order, so that the text the table keeps does not depend on serde_json's features.
     pub fn run_options(&self) -> BTreeMap<&'static str, serde_json::Value> {
         use serde_json::json;
-        BTreeMap::from([
+        let mut options = BTreeMap::from([
             (
                 "dataset",
                 json!(self.dataset.as_ref().map(|d| d.display().to_string())),
@@ -143,7 +146,12 @@ impl EvalOptions {
             ("jpeg-quality", json!(self.jpeg_quality)),
             ("raw-rgb", json!(self.raw_rgb)),
             ("depth", json!(self.depth)),
-        ])
+        ]);
+        // Only when given, so that the tables of runs without it keep their bytes.
+        if let Some(d) = &self.scenes_dir {
+            options.insert("scenes-dir", json!(d.display().to_string()));
+        }
+        options
     }
 
     /// [`Self::run_options`] as the JSON text the table keeps.
@@ -210,7 +218,7 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
     let generator = SceneGenerator::new();
     let mut all: Vec<Episode> = Vec::new();
     if let Some(path) = &opts.dataset {
-        let d = Dataset::load(path, &generator)
+        let d = Dataset::load(path, &generator, opts.scenes_dir.as_deref())
             .with_context(|| format!("--dataset {}", path.display()))?;
         if d.config != opts.config.name {
             bail!(
@@ -418,9 +426,7 @@ fn ensure_house<'h>(
     agent_needs: Outputs,
 ) -> Result<&'h mut HouseCache> {
     if cache.as_ref().map(|h| h.geo.scene.id.as_str()) != Some(scene_id) {
-        let scene = SceneGenerator::new()
-            .from_scene_id(scene_id)
-            .with_context(|| format!("unknown scene {scene_id}"))??;
+        let scene = load_scene(scene_id, opts.scenes_dir.as_deref(), &SceneGenerator::new())?;
         let geo = &Arc::new(SceneGeometry::new(scene)?);
         let images = opts.records_images();
         let outputs = Outputs {
@@ -1054,6 +1060,7 @@ mod tests {
     fn options(task: TaskKind, episodes: usize, threads: usize) -> EvalOptions {
         EvalOptions {
             dataset: None,
+            scenes_dir: None,
             task,
             split: Split::Val,
             episodes,

@@ -107,6 +107,52 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-5 * (1.0 + a.abs())
 }
 
+/// The blueprint read back through rerun's SDK (scripts/check_blueprint.py) is whole: the
+/// viewport's root exists, every container's children exist, and every view the run fills holds
+/// data in each of the file's `episodes` recordings.
+fn check_blueprint(rrd: &Path, episodes: usize) {
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().expect("the project's Python");
+    cmd.arg(Path::new(SCRIPTS).join("check_blueprint.py"))
+        .arg(rrd);
+    let (_, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+    let v: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}\n{err}"));
+    assert_eq!(v["root_ok"], true, "the viewport's root container: {v}");
+    assert_eq!(
+        v["missing"],
+        serde_json::json!([]),
+        "containers' children: {v}"
+    );
+    assert_eq!(v["unreachable"], serde_json::json!([]), "{v}");
+    let views = v["views"].as_array().unwrap();
+    assert_eq!(views.len(), 12);
+    let with_data = |name: &str| {
+        let view = views
+            .iter()
+            .find(|w| w["name"] == name)
+            .unwrap_or_else(|| panic!("no view {name}"));
+        view["recordings_with_data"].as_u64().unwrap_or_else(|| {
+            view["recordings_with_data"]
+                .as_array()
+                .map_or(0, |a| a.len() as u64)
+        })
+    };
+    for name in [
+        "house (3D)",
+        "metrics",
+        "ego RGB",
+        "top-down map",
+        "actions",
+        "reward terms",
+        "goal",
+        "goal embedding",
+        "episode",
+        "outcome",
+    ] {
+        assert_eq!(with_data(name), episodes as u64, "view {name}: {v}");
+    }
+}
+
 /// Every reader agrees with the others on what the run did.
 fn check_files(run: &Run, episodes: usize, depth: bool) {
     // The table.
@@ -169,7 +215,46 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
         assert_eq!(topics["/camera/depth"]["schema"], "foxglove.RawImage");
         assert_eq!(topics["/camera/depth"]["count"], steps);
     }
+    // A channel for each topic the run records, and none for what it does not.
+    let mut with_messages: Vec<&str> = topics
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    with_messages.sort_unstable();
+    assert_eq!(py["channels"], serde_json::json!(with_messages));
+    assert_eq!(topics.get("/camera/depth").is_some(), depth);
+    assert!(topics.get("/camera/rgb_raw").is_none());
+    let image_goals = eps.iter().any(|e| e.start.goal_image.is_some());
+    assert_eq!(topics.get("/goal/image").is_some(), image_goals);
+    // Habitat's Y-up world under a Z-up root: map = Rx(+90°) · world, so Habitat's up is map's z.
+    let root = &py["tf_edges"]["map->world"];
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    for (got, want) in root[1].as_array().unwrap().iter().zip([h, 0.0, 0.0, h]) {
+        assert!(
+            close(got.as_f64().unwrap(), want),
+            "map->world rotation {root}"
+        );
+    }
+    assert!(py["tf_edges"]["agent->camera"].is_array());
     let py_steps = py["step"].as_array().unwrap();
+    // Each /step names its episode by (scene_id, episode_id), as /episode does.
+    let keys: Vec<(String, String)> = eps
+        .iter()
+        .flat_map(|e| {
+            e.steps
+                .iter()
+                .map(|_| (e.start.scene_id.clone(), e.start.episode_id.clone()))
+        })
+        .collect();
+    assert_eq!(py_steps.len(), keys.len());
+    for (p, (scene, episode)) in py_steps.iter().zip(&keys) {
+        assert_eq!(
+            (p["scene_id"].as_str(), p["episode_id"].as_str()),
+            (Some(scene.as_str()), Some(episode.as_str()))
+        );
+    }
     let all_steps: Vec<_> = eps.iter().flat_map(|e| &e.steps).collect();
     for (p, s) in py_steps.iter().zip(&all_steps) {
         assert_eq!(p["step"], s.step);
@@ -203,6 +288,7 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
     let id = format!("{}/{}", chosen.start.scene_id, chosen.start.episode_id);
     let py = python("read_rrd.py", &[run.rrd.to_str().unwrap(), &id]);
     assert_eq!(py["blueprint_views"], 12, "the blueprint's views");
+    check_blueprint(&run.rrd, episodes);
     let recs = py["recordings"].as_array().unwrap();
     assert_eq!(recs.len(), episodes);
     assert!(
@@ -300,6 +386,39 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
             None => assert!(py["actions"][k].is_null()),
         }
     }
+    // zson's converter gives the MCAP back as the .rrd zson-eval wrote: the same recordings,
+    // and for the chosen episode the same steps, poses, rewards, actions and frames.
+    let conv_dir = tempfile::tempdir().unwrap();
+    let converted = conv_dir.path().join("from_mcap.rrd");
+    let o = Command::new(ANALYZE)
+        .args([
+            "rrd",
+            run.mcap.to_str().unwrap(),
+            "--out",
+            converted.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "zson-analyze rrd: {}", text(&o));
+    let back = python("read_rrd.py", &[converted.to_str().unwrap(), &id]);
+    assert_eq!(back["recordings"], py["recordings"]);
+    for field in [
+        "steps",
+        "timelines",
+        "rgb_sizes",
+        "rgb_sha256",
+        "translations",
+        "rotations",
+        "reward",
+        "distance_to_goal",
+        "reward_terms",
+        "actions",
+        "goal_image_sha256",
+        "blueprint_views",
+    ] {
+        assert_eq!(back[field], py[field], "{field} of the converted MCAP");
+    }
+    check_blueprint(&converted, episodes);
     // `rerun mcap convert` turns the MCAP into images and transforms.
     let dir = tempfile::tempdir().unwrap();
     let conv = dir.path().join("conv.rrd");

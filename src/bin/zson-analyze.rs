@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use zson::analyze::{
-    HeatmapSource, for_each_episode, plots, training_curves, triage_report, warn_cut,
+    HeatmapSource, for_each_episode, mcap_to_rrd, plots, training_curves, triage_report, warn_cut,
 };
 use zson::diagnostics::alignment_set;
 use zson_agent::encoder;
@@ -32,7 +32,7 @@ enum Command {
     /// SR, SPL, SoftSPL, distance_to_goal, steps and collisions, each with a 95% bootstrap
     /// interval, overall and by a column.
     Summary {
-        /// episodes.parquet tables, .mcap recordings and habitat-baselines eval_metrics.json files
+        /// episodes.parquet tables, .mcap recordings and ZSON eval_metrics.json files
         /// (shards and runs together).
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
@@ -92,7 +92,7 @@ enum Command {
     /// success by difficulty, episode lengths, failure modes by category (from .mcap files)
     /// and the goal encoder's text × image similarity heatmap; runs side by side.
     Plot {
-        /// episodes.parquet tables, .mcap recordings and habitat-baselines eval_metrics.json.
+        /// episodes.parquet tables, .mcap recordings and ZSON eval_metrics.json files.
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
         /// Folder for the pictures.
@@ -117,6 +117,17 @@ enum Command {
         files: Vec<PathBuf>,
         /// Folder for the report.
         #[arg(long, value_name = "DIR", default_value = "recordings/triage")]
+        out: PathBuf,
+    },
+    /// Converts .mcap recordings into one .rrd for the rerun viewer: one recording per episode,
+    /// with zson's layout, as `zson-eval --record` writes them. (`rerun FILE.mcap` opens an MCAP
+    /// as a single recording of its raw topics, without zson's layout or house.)
+    Rrd {
+        /// .mcap recordings, their episodes in order.
+        #[arg(required = true, value_name = "FILE.mcap")]
+        files: Vec<PathBuf>,
+        /// The .rrd to write.
+        #[arg(long, value_name = "FILE.rrd")]
         out: PathBuf,
     },
     /// Training curves from zson-train runs: success, SPL, episode length, policy loss and
@@ -187,6 +198,9 @@ fn loaded(f: &Path, label: Option<&str>) -> Result<(String, Vec<EpisodeRow>)> {
     let l = load_file(f, label)?;
     if let Some(cut) = &l.cut {
         warn_cut(f, cut);
+    }
+    for m in &l.missing {
+        eprintln!("zson-analyze: {}: {m}", f.display());
     }
     Ok((l.run, l.rows))
 }
@@ -330,6 +344,15 @@ fn run(args: Args) -> Result<()> {
         Command::Triage { files, out } => {
             let [md, html] = triage_report(&files, &out)?;
             println!("wrote {} and {}", md.display(), html.display());
+            Ok(())
+        }
+        Command::Rrd { files, out } => {
+            let n = mcap_to_rrd(&files, &out)?;
+            println!(
+                "wrote {} ({n} episodes); open it with: rerun {}",
+                out.display(),
+                out.display()
+            );
             Ok(())
         }
         Command::Failures { files, format } => {

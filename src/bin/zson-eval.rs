@@ -27,6 +27,12 @@ struct Args {
     #[arg(long, value_name = "PATH|NAME")]
     dataset: Option<PathBuf>,
 
+    /// With a --dataset file: read each house from its scene file under DIR (the dataset's
+    /// scene_id is the path there; zson-gen --scenes-dir writes them) instead of rebuilding it
+    /// from its id.
+    #[arg(long, value_name = "DIR")]
+    scenes_dir: Option<PathBuf>,
+
     /// Task of generated episodes: objectnav (text goals) or imagenav (goal poses, 1.5–10 m).
     #[arg(long, default_value = "objectnav")]
     task: String,
@@ -300,8 +306,20 @@ fn options(a: &Args) -> Result<EvalOptions> {
             d.display()
         );
     }
+    if let Some(s) = &a.scenes_dir {
+        if dataset.is_none() {
+            bail!(
+                "--scenes-dir {}: needs a --dataset file (generated houses are built from their ids)",
+                s.display()
+            );
+        }
+        if !s.is_dir() {
+            bail!("--scenes-dir {}: no such folder", s.display());
+        }
+    }
     Ok(EvalOptions {
         dataset,
+        scenes_dir: a.scenes_dir.clone(),
         task,
         split,
         episodes: a.episodes,
@@ -433,10 +451,10 @@ fn run(args: &Args) -> Result<()> {
     }
     if let Some(m) = &opts.mcap {
         println!(
-            "wrote {} — open it in Foxglove (app.foxglove.dev, Open local file), or: {} {}",
+            "wrote {} — open it in Foxglove (app.foxglove.dev, Open local file); for the rerun viewer with zson's layout: ./zson analyze rrd {} --out {}",
             m.display(),
-            env.bin("rerun").display(),
-            m.display()
+            m.display(),
+            m.with_extension("rrd").display()
         );
     }
     Ok(())

@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
-use zson_sim::dataset::{Dataset, TaskKind};
+use zson_sim::dataset::{Dataset, TaskKind, scene_path};
 use zson_sim::episodes::{imagenav_episodes, objectnav_episodes, open_world_episodes};
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geometry::SceneGeometry;
@@ -83,6 +83,11 @@ struct Common {
     /// Output file (.json.gz).
     #[arg(long, value_name = "FILE.json.gz")]
     out: PathBuf,
+    /// Also write each house's scene JSON under DIR, at the dataset's scene_id
+    /// (DIR/synth/<split>/<index>.scene.json), as Habitat's scenes_dir holds scenes; zson-eval
+    /// --scenes-dir reads them back.
+    #[arg(long, value_name = "DIR")]
+    scenes_dir: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -139,10 +144,7 @@ fn run(args: Args) -> Result<()> {
                 TaskKind::ObjectNav,
                 |geo, nav, seed| {
                     let mut eps = objectnav_episodes(geo, nav, &cats, common.per_scene, seed, 1.0);
-                    for mut e in open_world_episodes(geo, nav, open_world, seed, 1.0) {
-                        e.episode_id = format!("ow{}", e.episode_id);
-                        eps.push(e);
-                    }
+                    eps.extend(open_world_episodes(geo, nav, open_world, seed, 1.0));
                     eps
                 },
             )
@@ -253,11 +255,22 @@ fn generate(
     );
     let mut all = Vec::new();
     for i in 0..split.len() {
-        let geo = SceneGeometry::new(generator.split_scene(split, i)?)?;
+        let scene = generator.split_scene(split, i)?;
+        if let Some(dir) = &common.scenes_dir {
+            let file = dir.join(scene_path(&scene.id));
+            let written = file
+                .parent()
+                .map_or(Ok(()), std::fs::create_dir_all)
+                .and_then(|()| write_whole(&file, scene.to_json().as_bytes()));
+            written.with_context(|| {
+                format!("--scenes-dir {}: writing {}", dir.display(), file.display())
+            })?;
+        }
+        let geo = SceneGeometry::new(scene)?;
         let nav = NavGrid::new(&geo, config.radius, config.height);
         for mut e in episodes_for(&geo, &nav, common.seed) {
-            // Episode ids unique across the dataset: "<house>_<k>".
-            e.episode_id = format!("{i}_{}", e.episode_id);
+            // The id is the episode's place in the file, as habitat-lab numbers them.
+            e.episode_id = all.len().to_string();
             all.push(e);
         }
         bar.inc(1);
@@ -277,5 +290,23 @@ fn generate(
         split.name(),
         common.out.display()
     );
+    if let Some(dir) = &common.scenes_dir {
+        println!(
+            "wrote {} scene files under {} (zson-eval --dataset {} --scenes-dir {} reads them)",
+            split.len(),
+            dir.display(),
+            common.out.display(),
+            dir.display()
+        );
+    }
     Ok(())
+}
+
+/// Writes `bytes` to a temporary file beside `path` and renames it into place, so that no
+/// half-written scene file is left looking whole.
+fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
 }

@@ -1,4 +1,4 @@
-//! Loading runs: any number of `episodes.parquet`, `.mcap` and habitat-baselines
+//! Loading runs: any number of `episodes.parquet`, `.mcap` and ZSON's
 //! `eval_metrics.json` files into one polars table of episodes, each row tagged with its run.
 
 use std::path::{Path, PathBuf};
@@ -12,10 +12,10 @@ use zson_record::table::{self, EpisodeRow};
 pub enum LoadError {
     /// A file zson-analyze does not read.
     #[error(
-        "{0}: expected an episodes.parquet table, an .mcap recording or a habitat-baselines eval_metrics.json"
+        "{0}: expected an episodes.parquet table, an .mcap recording or ZSON's eval_metrics.json"
     )]
     Kind(PathBuf),
-    /// A habitat-baselines file could not be read.
+    /// ZSON's `eval_metrics.json` could not be read.
     #[error(transparent)]
     Habitat(#[from] crate::habitat::HabitatError),
     /// The table could not be read.
@@ -39,6 +39,9 @@ pub struct Loaded {
     /// For a recording cut short (its writer was killed): what cut it and where. Its complete
     /// episodes are in `rows`.
     pub cut: Option<String>,
+    /// What the file could not give its rows, field by field (ZSON's `eval_metrics.json`
+    /// lacks some of zson's columns), with what the rows hold instead.
+    pub missing: Vec<String>,
 }
 
 /// The episodes of one file, with the run label: `label`, else the file's folder and name.
@@ -55,6 +58,7 @@ pub fn load_file(path: &Path, label: Option<&str>) -> Result<Loaded, LoadError> 
         }
     });
     let mut cut = None;
+    let mut missing = Vec::new();
     let rows = match path.extension().and_then(|e| e.to_str()) {
         Some("parquet") => table::read_table(path)?,
         Some("mcap") => {
@@ -66,10 +70,19 @@ pub fn load_file(path: &Path, label: Option<&str>) -> Result<Loaded, LoadError> 
             cut = eps.cut_short();
             rows
         }
-        Some("json") => crate::habitat::load_eval_metrics(path)?,
+        Some("json") => {
+            let h = crate::habitat::load_eval_metrics(path)?;
+            missing = h.missing;
+            h.rows
+        }
         _ => return Err(LoadError::Kind(path.to_path_buf())),
     };
-    Ok(Loaded { run, rows, cut })
+    Ok(Loaded {
+        run,
+        rows,
+        cut,
+        missing,
+    })
 }
 
 /// All files as one table: zson-record's episode columns plus `run`.

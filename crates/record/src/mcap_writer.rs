@@ -28,7 +28,8 @@ pub const STEP_NS: u64 = 100_000_000;
 /// Simulated pause between episodes, nanoseconds.
 pub const EPISODE_GAP_NS: u64 = 1_000_000_000;
 
-/// The channels, in the order the writer creates them (their ids are 1, 2, ... in this order).
+/// The topics. A channel is declared when its first message is written, so a file holds only the
+/// channels its run records, numbered 1, 2, ... in the order they were first used.
 pub mod topics {
     /// Episode start and end (JSON).
     pub const EPISODE: &str = "/episode";
@@ -42,7 +43,8 @@ pub mod topics {
     pub const DEPTH: &str = "/camera/depth";
     /// Camera intrinsics (foxglove.CameraCalibration), at each episode's start.
     pub const CALIBRATION: &str = "/camera/calibration";
-    /// world → agent → camera (foxglove.FrameTransform).
+    /// map → world (at each episode's start), world → agent (every step), agent → camera
+    /// (foxglove.FrameTransform).
     pub const TF: &str = "/tf";
     /// Walls and objects as boxes with labels (foxglove.SceneUpdate), when the house changes.
     pub const SCENE: &str = "/scene";
@@ -50,6 +52,20 @@ pub mod topics {
     pub const MAP: &str = "/map";
     /// ImageNav goal image (foxglove.CompressedImage), at each episode's start.
     pub const GOAL_IMAGE: &str = "/goal/image";
+
+    /// Every topic.
+    pub const ALL: [&str; 10] = [
+        EPISODE,
+        STEP,
+        RGB,
+        RGB_RAW,
+        DEPTH,
+        CALIBRATION,
+        TF,
+        SCENE,
+        MAP,
+        GOAL_IMAGE,
+    ];
 }
 
 /// The id of the scene entity every `/scene` message replaces (one house is shown at a time).
@@ -57,7 +73,10 @@ pub const HOUSE_ENTITY: &str = "house";
 
 /// Frame ids used by the transforms and images.
 pub mod frames {
-    /// The house.
+    /// The root: Z up (as Foxglove's 3D panel and ROS expect), the parent of [`WORLD`]:
+    /// `map` x = Habitat x, `map` y = −Habitat z, `map` z = Habitat y.
+    pub const MAP: &str = "map";
+    /// The house, in Habitat's frame (+y up).
     pub const WORLD: &str = "world";
     /// The agent's base (Habitat frame: +y up, looking along -z).
     pub const AGENT: &str = "agent";
@@ -124,8 +143,9 @@ pub const STEP_SCHEMA: &str = r#"{
   "title": "zson.Step",
   "description": "One step: step 0 is the observation after reset, step k the state after the k-th action",
   "type": "object",
-  "required": ["episode_id", "step", "position", "rotation", "reward", "distance_to_goal"],
+  "required": ["scene_id", "episode_id", "step", "position", "rotation", "reward", "distance_to_goal"],
   "properties": {
+    "scene_id": {"type": "string", "description": "with episode_id, the key of the step's episode"},
     "episode_id": {"type": "string"},
     "step": {"type": "integer"},
     "position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
@@ -174,26 +194,47 @@ pub enum McapError {
     },
 }
 
-/// The channel ids, in [`topics`] order.
-#[derive(Debug, Clone, Copy)]
-struct Channels {
-    episode: u16,
-    step: u16,
-    rgb: u16,
-    rgb_raw: u16,
-    depth: u16,
-    calibration: u16,
-    tf: u16,
-    scene: u16,
-    map: u16,
-    goal_image: u16,
+/// How a topic's messages are encoded: JSON with zson's schema, or one of Foxglove's protobuf
+/// schemas.
+fn channel_schema(topic: &str) -> Option<(String, String, Vec<u8>, &'static str)> {
+    let json = |name: &str, schema: &str| {
+        Some((
+            name.to_string(),
+            "jsonschema".to_string(),
+            schema.as_bytes().to_vec(),
+            "json",
+        ))
+    };
+    let proto = |schema: Option<foxglove::Schema>| {
+        schema.map(|s| (s.name, s.encoding, s.data.into_owned(), "protobuf"))
+    };
+    match topic {
+        topics::EPISODE => json("zson.Episode", EPISODE_SCHEMA),
+        topics::STEP => json("zson.Step", STEP_SCHEMA),
+        topics::RGB | topics::MAP | topics::GOAL_IMAGE => proto(fg::CompressedImage::get_schema()),
+        topics::RGB_RAW | topics::DEPTH => proto(fg::RawImage::get_schema()),
+        topics::CALIBRATION => proto(fg::CameraCalibration::get_schema()),
+        topics::TF => proto(fg::FrameTransform::get_schema()),
+        topics::SCENE => proto(fg::SceneUpdate::get_schema()),
+        _ => None,
+    }
+}
+
+/// A `/step` message: the step, keyed by its episode's `(scene_id, episode_id)` (episode ids
+/// repeat across houses, so a step joins its episode by both).
+#[derive(Serialize)]
+struct StepMessage<'a> {
+    scene_id: &'a str,
+    #[serde(flatten)]
+    step: &'a crate::schema::StepRecord,
 }
 
 /// Writes a run's episodes to one `.mcap` file.
 pub struct McapWriter {
     path: PathBuf,
     writer: ::mcap::Writer<BufWriter<File>>,
-    channels: Channels,
+    /// The channels declared so far, by topic.
+    channels: BTreeMap<&'static str, u16>,
     /// Log time of the next episode's start.
     clock: u64,
     sequence: u32,
@@ -212,7 +253,7 @@ fn write_options() -> ::mcap::WriteOptions {
 }
 
 impl McapWriter {
-    /// Creates (truncates) the file and declares every schema and channel.
+    /// Creates (truncates) the file; channels are declared as their first messages come.
     pub fn create(path: &Path) -> Result<Self, McapError> {
         let io = |source| McapError::Io {
             path: path.to_path_buf(),
@@ -223,43 +264,11 @@ impl McapWriter {
             path: path.to_path_buf(),
             source,
         };
-        let mut writer = write_options().create(BufWriter::new(file)).map_err(mk)?;
-        let meta = BTreeMap::new();
-        let json = |w: &mut ::mcap::Writer<_>, name: &str, schema: &str, topic: &str| {
-            let s = w.add_schema(name, "jsonschema", schema.as_bytes())?;
-            w.add_channel(s, topic, "json", &meta)
-        };
-        let episode =
-            json(&mut writer, "zson.Episode", EPISODE_SCHEMA, topics::EPISODE).map_err(mk)?;
-        let step = json(&mut writer, "zson.Step", STEP_SCHEMA, topics::STEP).map_err(mk)?;
-        let proto = |w: &mut ::mcap::Writer<_>, schema: Option<foxglove::Schema>, topic: &str| {
-            let schema = schema.ok_or(::mcap::McapError::UnknownSchema(topic.to_string(), 0))?;
-            let s = w.add_schema(&schema.name, &schema.encoding, &schema.data)?;
-            w.add_channel(s, topic, "protobuf", &BTreeMap::new())
-        };
-        let compressed = fg::CompressedImage::get_schema();
-        let raw = fg::RawImage::get_schema();
-        let channels = Channels {
-            episode,
-            step,
-            rgb: proto(&mut writer, compressed.clone(), topics::RGB).map_err(mk)?,
-            rgb_raw: proto(&mut writer, raw.clone(), topics::RGB_RAW).map_err(mk)?,
-            depth: proto(&mut writer, raw, topics::DEPTH).map_err(mk)?,
-            calibration: proto(
-                &mut writer,
-                fg::CameraCalibration::get_schema(),
-                topics::CALIBRATION,
-            )
-            .map_err(mk)?,
-            tf: proto(&mut writer, fg::FrameTransform::get_schema(), topics::TF).map_err(mk)?,
-            scene: proto(&mut writer, fg::SceneUpdate::get_schema(), topics::SCENE).map_err(mk)?,
-            map: proto(&mut writer, compressed.clone(), topics::MAP).map_err(mk)?,
-            goal_image: proto(&mut writer, compressed, topics::GOAL_IMAGE).map_err(mk)?,
-        };
+        let writer = write_options().create(BufWriter::new(file)).map_err(mk)?;
         Ok(Self {
             path: path.to_path_buf(),
             writer,
-            channels,
+            channels: BTreeMap::new(),
             clock: 0,
             sequence: 0,
             house: None,
@@ -273,7 +282,33 @@ impl McapWriter {
         }
     }
 
-    fn put(&mut self, channel: u16, time: u64, data: &[u8]) -> Result<(), McapError> {
+    /// The id of `topic`'s channel, declared (with its schema) on first use.
+    fn channel(&mut self, topic: &str) -> Result<u16, McapError> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let (topic, (name, encoding, schema, message_encoding)) = topics::ALL
+            .iter()
+            .find(|t| **t == topic)
+            .and_then(|t| Some((*t, channel_schema(t)?)))
+            .ok_or_else(|| McapError::Format {
+                path: self.path.clone(),
+                what: format!("no schema for topic {topic}"),
+            })?;
+        let id = self
+            .writer
+            .add_schema(&name, &encoding, &schema)
+            .and_then(|s| {
+                self.writer
+                    .add_channel(s, topic, message_encoding, &BTreeMap::new())
+            })
+            .map_err(|e| self.mcap_err(e))?;
+        self.channels.insert(topic, id);
+        Ok(id)
+    }
+
+    fn put(&mut self, topic: &str, time: u64, data: &[u8]) -> Result<(), McapError> {
+        let channel = self.channel(topic)?;
         let header = ::mcap::records::MessageHeader {
             channel_id: channel,
             sequence: self.sequence,
@@ -286,18 +321,18 @@ impl McapWriter {
             .map_err(|e| self.mcap_err(e))
     }
 
-    fn put_proto(&mut self, channel: u16, time: u64, msg: &impl Encode) -> Result<(), McapError> {
+    fn put_proto(&mut self, topic: &str, time: u64, msg: &impl Encode) -> Result<(), McapError> {
         let mut buf = Vec::with_capacity(msg.encoded_len().unwrap_or(64));
         msg.encode(&mut buf).map_err(|e| McapError::Format {
             path: self.path.clone(),
             what: format!("encoding a protobuf message: {e}"),
         })?;
-        self.put(channel, time, &buf)
+        self.put(topic, time, &buf)
     }
 
     fn put_json(
         &mut self,
-        channel: u16,
+        topic: &str,
         time: u64,
         value: &impl Serialize,
     ) -> Result<(), McapError> {
@@ -305,17 +340,16 @@ impl McapWriter {
             path: self.path.clone(),
             what: format!("encoding JSON: {e}"),
         })?;
-        self.put(channel, time, &text)
+        self.put(topic, time, &text)
     }
 
     /// Appends one episode, ends its chunk and flushes the file.
     pub fn write(&mut self, ep: &EpisodeRecord) -> Result<(), McapError> {
         let t0 = self.clock;
-        let c = self.channels;
         let start = &ep.start;
         let ts = |t: u64| Some(timestamp(t));
         self.put_json(
-            c.episode,
+            topics::EPISODE,
             t0,
             &EpisodeMessage::Start(Box::new(start.clone())),
         )?;
@@ -327,7 +361,7 @@ impl McapWriter {
         );
         let (cx, cy) = (w / 2.0, h / 2.0);
         self.put_proto(
-            c.calibration,
+            topics::CALIBRATION,
             t0,
             &fg::CameraCalibration {
                 timestamp: ts(t0),
@@ -341,10 +375,28 @@ impl McapWriter {
                 p: vec![f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
             },
         )?;
+        // Habitat's Y-up world hangs under a Z-up root, a quarter turn about x (y -> z).
+        let half = std::f64::consts::FRAC_1_SQRT_2;
+        self.put_proto(
+            topics::TF,
+            t0,
+            &fg::FrameTransform {
+                timestamp: ts(t0),
+                parent_frame_id: frames::MAP.into(),
+                child_frame_id: frames::WORLD.into(),
+                translation: Some(vec3([0.0; 3])),
+                rotation: Some(fg::Quaternion {
+                    x: half,
+                    y: 0.0,
+                    z: 0.0,
+                    w: half,
+                }),
+            },
+        )?;
         // The camera is fixed on the agent: Habitat's camera looks along -z with +y up; the
         // optical frame looks along +z with +y down, a half turn about x.
         self.put_proto(
-            c.tf,
+            topics::TF,
             t0,
             &fg::FrameTransform {
                 timestamp: ts(t0),
@@ -360,20 +412,26 @@ impl McapWriter {
             },
         )?;
         if self.house.as_deref() != Some(start.scene_id.as_str()) {
-            self.put_proto(c.scene, t0, &scene_update(start, t0))?;
+            self.put_proto(topics::SCENE, t0, &scene_update(start, t0))?;
             if let Some(img) = &start.map {
-                self.put_image(c.map, c.map, t0, img, frames::WORLD)?;
+                self.put_image(topics::MAP, topics::MAP, t0, img, frames::WORLD)?;
             }
             self.house = Some(start.scene_id.clone());
         }
         if let Some(img) = &start.goal_image {
-            self.put_image(c.goal_image, c.goal_image, t0, img, frames::CAMERA)?;
+            self.put_image(
+                topics::GOAL_IMAGE,
+                topics::GOAL_IMAGE,
+                t0,
+                img,
+                frames::CAMERA,
+            )?;
         }
         let mut t = t0;
         for s in &ep.steps {
             t = t0 + u64::from(s.step) * STEP_NS;
             self.put_proto(
-                c.tf,
+                topics::TF,
                 t,
                 &fg::FrameTransform {
                     timestamp: ts(t),
@@ -389,14 +447,18 @@ impl McapWriter {
                 },
             )?;
             if let Some(img) = &s.rgb {
-                self.put_image(c.rgb, c.rgb_raw, t, img, frames::CAMERA)?;
+                self.put_image(topics::RGB, topics::RGB_RAW, t, img, frames::CAMERA)?;
             }
             if let Some(img) = &s.depth {
-                self.put_image(c.depth, c.depth, t, img, frames::CAMERA)?;
+                self.put_image(topics::DEPTH, topics::DEPTH, t, img, frames::CAMERA)?;
             }
-            self.put_json(c.step, t, s)?;
+            let step = StepMessage {
+                scene_id: &start.scene_id,
+                step: s,
+            };
+            self.put_json(topics::STEP, t, &step)?;
         }
-        self.put_json(c.episode, t, &EpisodeMessage::End(ep.outcome.clone()))?;
+        self.put_json(topics::EPISODE, t, &EpisodeMessage::End(ep.outcome.clone()))?;
         self.clock = t + EPISODE_GAP_NS;
         self.writer.flush().map_err(|e| self.mcap_err(e))
     }
@@ -404,8 +466,8 @@ impl McapWriter {
     /// An image on `compressed` (JPEG, PNG) or `raw` (RGB, depth).
     fn put_image(
         &mut self,
-        compressed: u16,
-        raw: u16,
+        compressed: &str,
+        raw: &str,
         t: u64,
         img: &ImageData,
         frame: &str,
@@ -449,7 +511,7 @@ impl McapWriter {
     #[allow(clippy::too_many_arguments)]
     fn put_raw(
         &mut self,
-        channel: u16,
+        topic: &str,
         t: u64,
         frame: &str,
         [width, height]: [u32; 2],
@@ -458,7 +520,7 @@ impl McapWriter {
         data: Vec<u8>,
     ) -> Result<(), McapError> {
         self.put_proto(
-            channel,
+            topic,
             t,
             &fg::RawImage {
                 timestamp: Some(timestamp(t)),
@@ -472,16 +534,23 @@ impl McapWriter {
         )
     }
 
-    /// Copies a message of a file this writer made earlier, unchanged (for `--resume`).
+    /// Copies a message of a file this writer made earlier, unchanged (for `--resume`). Its
+    /// channel is declared here when the copy first needs it, as it was when the message was
+    /// first written, so the copy has the same channel ids and bytes.
     pub fn copy(
         &mut self,
+        topic: &str,
         header: &::mcap::records::MessageHeader,
         data: &[u8],
     ) -> Result<(), McapError> {
+        let header = ::mcap::records::MessageHeader {
+            channel_id: self.channel(topic)?,
+            ..*header
+        };
         self.sequence = header.sequence.wrapping_add(1);
         self.clock = header.log_time + EPISODE_GAP_NS;
         self.writer
-            .write_to_known_channel(header, data)
+            .write_to_known_channel(&header, data)
             .map_err(|e| self.mcap_err(e))
     }
 
@@ -610,7 +679,7 @@ pub fn copy_episodes(
         if let Some(key) = end {
             // Only whole episodes are copied, each ending its chunk as when it was written.
             for m in buffered.drain(..) {
-                to.copy(&m.header, &m.data)?;
+                to.copy(&m.topic, &m.header, &m.data)?;
             }
             to.flush()?;
             to.house = Some(key.0.clone());
@@ -634,7 +703,15 @@ mod tests {
         let ep = fixture::episode("s/0", 0, 2);
         let step_schema: serde_json::Value = serde_json::from_str(STEP_SCHEMA).unwrap();
         let props = &step_schema["properties"];
-        for k in keys(&serde_json::to_value(&ep.steps[1]).unwrap()) {
+        let step = StepMessage {
+            scene_id: &ep.start.scene_id,
+            step: &ep.steps[1],
+        };
+        let step = serde_json::to_value(&step).unwrap();
+        for k in step_schema["required"].as_array().unwrap() {
+            assert!(step.get(k.as_str().unwrap()).is_some(), "/step lacks {k}");
+        }
+        for k in keys(&step) {
             assert!(
                 props.get(&k).is_some(),
                 "/step field {k} missing from its schema"

@@ -919,16 +919,22 @@ enum Part {
 }
 
 impl Part {
-    fn path(&self) -> String {
+    /// The part's blueprint id: the uuid its entity path ends in, and the id the viewport's
+    /// root and a container's contents refer to it by.
+    fn id(&self) -> [u8; 16] {
         match self {
-            Part::View(v) => format!("view/{}", uuid_text(part_id(&format!("view/{}", v.name)))),
-            Part::Container(_, name, _, _) => {
-                format!(
-                    "container/{}",
-                    uuid_text(part_id(&format!("container/{name}")))
-                )
-            }
+            Part::View(v) => part_id(&format!("view/{}", v.name)),
+            Part::Container(_, name, _, _) => part_id(&format!("container/{name}")),
         }
+    }
+
+    /// The entity path rerun's viewer looks the part up at: `view/<uuid>` or `container/<uuid>`.
+    fn path(&self) -> String {
+        let kind = match self {
+            Part::View(_) => "view",
+            Part::Container(..) => "container",
+        };
+        format!("{kind}/{}", uuid_text(self.id()))
     }
 
     fn log(&self, log: &mut ChunkLog, tp: &TimePoint) {
@@ -1102,7 +1108,7 @@ fn blueprint_messages(application_id: &'static str) -> Result<Vec<Message>, Stri
         tp.clone(),
         &bp::ViewportBlueprint::new()
             .with_root_container(bpc::RootContainer(rerun::datatypes::Uuid {
-                bytes: part_id("zson episode"),
+                bytes: root.id(),
             }))
             .with_auto_layout(false)
             .with_auto_views(false),
@@ -1312,10 +1318,53 @@ mod tests {
 
     #[test]
     fn blueprint_part_ids_are_stable_and_distinct() {
-        assert_eq!(part_id("ego RGB"), part_id("ego RGB"));
+        // Pinned: a change here changes every .rrd's blueprint.
+        assert_eq!(
+            uuid_text(part_id("container/zson episode")),
+            "dec179b5-e434-4456-b723-5fbe06265081"
+        );
         assert_ne!(part_id("ego RGB"), part_id("top-down map"));
         let t = uuid_text(part_id("x"));
         assert_eq!(t.len(), 36);
         assert_eq!(&t[14..15], "4");
+    }
+
+    /// Every part of the layout, depth first.
+    fn parts(p: &Part) -> Vec<&Part> {
+        let mut out = vec![p];
+        if let Part::Container(_, _, _, children) = p {
+            out.extend(children.iter().flat_map(parts));
+        }
+        out
+    }
+
+    #[test]
+    fn every_part_of_the_layout_is_logged_at_the_path_of_its_id() {
+        // What the viewport's root refers to is checked as the viewer reads it, through rerun's
+        // SDK (scripts/check_blueprint.py, in tests/recording.rs).
+        let logged: std::collections::BTreeSet<EntityPath> = blueprint_messages("zson_test")
+            .unwrap()
+            .iter()
+            .filter_map(|(m, _)| match m {
+                LogMsg::ArrowMsg(_, a) => {
+                    Some(Chunk::from_arrow_msg(a).unwrap().entity_path().clone())
+                }
+                _ => None,
+            })
+            .collect();
+        let root = layout();
+        assert_eq!(root.path(), format!("container/{}", uuid_text(root.id())));
+        let all = parts(&root);
+        assert_eq!(
+            all.iter().filter(|p| matches!(p, Part::View(_))).count(),
+            12
+        );
+        for p in all {
+            assert!(
+                logged.contains(&EntityPath::from(p.path())),
+                "{} not logged",
+                p.path()
+            );
+        }
     }
 }
