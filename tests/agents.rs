@@ -146,3 +146,67 @@ fn semnav_without_a_checkpoint_runs_the_shipped_one_greedily_on_request() {
     assert_eq!(rows[0].agent, "semnav-argmax");
     assert_eq!(rows[0].checkpoint.as_deref(), Some(ckpt));
 }
+
+/// The episodes the old follower failed (it picked actions from the path's direction alone and
+/// pushed into the obstacle a corner hid, 434–489 times): ImageNav at configuration A
+/// (synth/val/1 ep 4, synth/val/2 ep 0, synth/val/3 ep 2, synth/val/9 ep 1, synth/val/13 ep 2)
+/// and ObjectNav at B (synth/val/8 ep 4), in the 100-episode runs that held them. The oracle,
+/// planning with the body's own motion, succeeds in every one with next to no collisions.
+#[test]
+fn the_oracle_succeeds_where_the_old_follower_pushed_into_walls() {
+    let dir = tempfile::tempdir().unwrap();
+    for (task, config, failed) in [
+        (
+            "imagenav",
+            "A",
+            &[("1", "4"), ("2", "0"), ("3", "2"), ("9", "1"), ("13", "2")][..],
+        ),
+        ("objectnav", "B", &[("8", "4")][..]),
+    ] {
+        let out = dir.path().join(task);
+        let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
+            .args([
+                "--agent",
+                "oracle",
+                "--task",
+                task,
+                "--split",
+                "val",
+                "--episodes",
+                "100",
+            ])
+            .args(["--config", config, "--seed", "0", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rows = read_table(&out.join("episodes.parquet")).unwrap();
+        assert_eq!(rows.len(), 100);
+        for (house, episode) in failed {
+            let scene = format!("synth/val/{house}");
+            let r = rows
+                .iter()
+                .find(|r| r.scene_id == scene && r.episode_id == *episode)
+                .unwrap_or_else(|| panic!("{task}: no episode {scene} ep {episode}"));
+            assert_eq!(
+                r.outcome.success, 1.0,
+                "{task} {scene} ep {episode}: {:?}",
+                r.outcome
+            );
+            assert!(
+                r.outcome.collisions <= 1,
+                "{task} {scene} ep {episode}: {:?}",
+                r.outcome
+            );
+        }
+        let failures: Vec<_> = rows.iter().filter(|r| r.outcome.success < 1.0).collect();
+        assert!(failures.is_empty(), "{task}: {failures:?}");
+        let collisions: u32 = rows.iter().map(|r| r.outcome.collisions).sum();
+        assert!(
+            collisions <= 100,
+            "{task}: {collisions} collisions in 100 episodes"
+        );
+        let spl = rows.iter().map(|r| r.outcome.spl).sum::<f32>() / 100.0;
+        assert!(spl >= 0.95, "{task}: SPL {spl}");
+    }
+}

@@ -22,6 +22,7 @@ pub mod material;
 pub mod metrics;
 pub mod motion;
 pub mod nav;
+pub mod oracle;
 pub mod render;
 pub mod reward;
 pub mod rng;

@@ -1,6 +1,7 @@
 //! Episodes and the environment: a Gymnasium-like `reset` / `step` over one scene, for ImageNav
 //! and ObjectNav, with Habitat's metrics and the paper's rewards.
 
+use std::cell::RefCell;
 use std::sync::Arc;
 
 use crate::category::Category;
@@ -240,6 +241,8 @@ pub struct Env {
     info: Option<StepInfo>,
     running: bool,
     goal_ids: Vec<u16>,
+    /// The oracle's plan for the running episode: each state and the action taken in it.
+    plan: RefCell<Vec<(AgentState, Action)>>,
 }
 
 /// Distance fields an environment keeps (goal sets of recent episodes).
@@ -269,6 +272,7 @@ impl Env {
             info: None,
             running: false,
             goal_ids: Vec::new(),
+            plan: RefCell::new(Vec::new()),
         }
     }
 
@@ -351,6 +355,7 @@ impl Env {
         };
         self.episode = Some(episode.clone());
         self.running = true;
+        self.plan.borrow_mut().clear();
         let obs = self.observe();
         let d = self.distance();
         self.info = Some(StepInfo {
@@ -500,21 +505,53 @@ impl Env {
         })
     }
 
-    /// The action the shortest-path follower takes from the current state: inside the success area
-    /// STOP (for ImageNav after turning to the goal heading); else the first action towards the
-    /// heading, of the 12 one step can take, whose step ends geodesically nearest the goal.
+    /// The action the shortest-path oracle takes from the current state: the next action of a
+    /// plan made with the body's own motion ([`crate::oracle`]) to a state in the success area
+    /// (for ImageNav facing the goal heading), then STOP. The plan is kept while the agent
+    /// follows it, and made again from any state off it.
     pub fn oracle_action(&self) -> Action {
         let (Some(ep), Some(field)) = (self.episode.as_ref(), self.distance_field()) else {
             return Action::Stop;
         };
+        let now = self.state;
+        {
+            let plan = self.plan.borrow();
+            if let Some((_, a)) = plan.iter().find(|(s, _)| *s == now) {
+                return *a;
+            }
+        }
+        // Off the plan (a new episode, or another agent drove here): plan from where the agent is.
+        let planner = crate::oracle::Planner {
+            collider: &self.collider,
+            nav: &self.nav,
+            field,
+            step: self.config.forward_step,
+            turn: self.config.turn_deg.to_radians(),
+            sliding: self.config.allow_sliding,
+            success_distance: ep.success_distance(),
+            heading: match ep.goal {
+                Goal::Image { heading, .. } => Some(heading),
+                Goal::Object(_) => None,
+            },
+        };
+        match planner.plan(now) {
+            Some(plan) => {
+                let a = plan[0].1;
+                *self.plan.borrow_mut() = plan;
+                a
+            }
+            None => self.greedy_action(ep, field),
+        }
+    }
+
+    /// The oracle's fallback when no plan reaches the goal: greedy over the 12 headings one
+    /// forward step can take.
+    fn greedy_action(&self, ep: &Episode, field: &DistanceField) -> Action {
         let p = self.state.position;
         let d = field.distance(&self.nav, p);
         let sd = ep.success_distance();
-        // ObjectNav's radius is tighter than one step: aim at the nearest view point's own
-        // distance, and stop when inside.
         if d <= sd * 0.999 {
             if let Goal::Image { heading, .. } = ep.goal {
-                // Also face the goal heading (angle success) before stopping.
                 let diff = wrap_angle(heading - self.state.heading);
                 let half = self.config.turn_deg.to_radians() * 0.5;
                 if diff.abs() > half {
@@ -527,8 +564,6 @@ impl Env {
             }
             return Action::Stop;
         }
-        // Greedy over the 12 headings one forward step can take: the one whose step ends nearest
-        // the goal (geodesically), preferring fewer turns; turn towards it, or step when it is ahead.
         let turn = self.config.turn_deg.to_radians();
         let n = (std::f32::consts::TAU / turn).round().max(1.0) as i32;
         let step = self.config.forward_step;
