@@ -423,24 +423,78 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         csv.contains(",success,4,") && csv.contains("r,success,4,"),
         "{csv}"
     );
-    // A run compared with its own MCAP: every episode paired, nothing won or lost.
+    // The run against the random agent's on the same episodes: pairs, wins, losses and the mean
+    // SPL difference as the two tables give them episode by episode.
+    let random = dir.path().join("random");
+    let random_mcap = random.join("random.mcap");
+    let o = run(
+        EVAL,
+        &[
+            "--episodes",
+            "4",
+            "--agent",
+            "random",
+            "--out",
+            random.to_str().unwrap(),
+            "--mcap",
+            random_mcap.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let random_table = random.join("episodes.parquet");
     let o = run(
         analyze,
         &[
             "compare",
+            random_table.to_str().unwrap(),
             table.to_str().unwrap(),
-            mcap.to_str().unwrap(),
             "--format",
             "json",
         ],
     );
     assert!(o.status.success(), "{}", text(&o));
     let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (ra, rb) = (
+        zson_record::table::read_table(&random_table).unwrap(),
+        zson_record::table::read_table(&table).unwrap(),
+    );
+    let mut pairs = Vec::new();
+    for x in &ra {
+        let y = rb
+            .iter()
+            .find(|y| (&y.scene_id, &y.episode_id) == (&x.scene_id, &x.episode_id))
+            .expect("the same episodes");
+        pairs.push((x.outcome.clone(), y.outcome.clone()));
+    }
+    let won = pairs
+        .iter()
+        .filter(|(x, y)| y.success > 0.5 && x.success <= 0.5)
+        .count();
+    let lost = pairs
+        .iter()
+        .filter(|(x, y)| x.success > 0.5 && y.success <= 0.5)
+        .count();
+    let spl = pairs
+        .iter()
+        .map(|(x, y)| f64::from(y.spl) - f64::from(x.spl))
+        .sum::<f64>()
+        / 4.0;
     assert_eq!(
         (c["paired"].as_u64(), c["won"].as_u64(), c["lost"].as_u64()),
-        (Some(4), Some(0), Some(0))
+        (Some(4), Some(won as u64), Some(lost as u64))
     );
-    assert_eq!(c["metrics"][1]["diff"]["mean"], 0.0);
+    let got = c["metrics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["metric"] == "spl")
+        .unwrap()["diff"]["mean"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (got - spl).abs() < 1e-6,
+        "compare's SPL difference {got}, the tables' {spl}"
+    );
     // The failure taxonomy over the MCAP's steps.
     let o = run(
         analyze,
@@ -524,13 +578,16 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         let svg = std::fs::read_to_string(plots.join(format!("{chart}.svg"))).unwrap();
         assert!(svg.contains("<svg"), "{chart}.svg");
     }
-    // Triage: one section a failed episode, each with a recording that rerun accepts.
+    // Triage of the random run, whose failures the table counts: one section a failed episode,
+    // each with a recording that rerun accepts.
+    let failed = ra.iter().filter(|r| r.outcome.success < 0.5).count();
+    assert!(failed > 0, "the random run fails some episodes");
     let tri = dir.path().join("triage");
     let o = run(
         analyze,
         &[
             "triage",
-            mcap.to_str().unwrap(),
+            random_mcap.to_str().unwrap(),
             "--out",
             tri.to_str().unwrap(),
         ],
@@ -544,15 +601,14 @@ fn analyze_summarises_an_eval_run_with_intervals() {
     );
     let html = std::fs::read_to_string(tri.join("triage.html")).unwrap();
     assert_eq!(html.matches("<div class=\"ep\">").count(), failed);
-    if failed > 0 {
-        let rrd = std::fs::read_dir(tri.join("episodes"))
-            .unwrap()
-            .next()
-            .unwrap()
-            .unwrap()
-            .path();
+    let rrds: Vec<_> = std::fs::read_dir(tri.join("episodes"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(rrds.len(), failed, "one .rrd a failed episode");
+    for rrd in &rrds {
         assert!(md.contains(&format!("rerun {}", rrd.display())), "{md}");
-        verify_rrd(&rrd);
+        verify_rrd(rrd);
     }
     // A cut file: what is intact is read, the cut is reported with the file and where.
     let bytes = std::fs::read(&mcap).unwrap();

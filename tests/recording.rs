@@ -324,6 +324,7 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
     assert_eq!(py["goal_image_sha256"], goal_image, "the goal image");
     let n = chosen.steps.len();
     assert_eq!(py["steps"].as_array().unwrap().len(), n);
+    let mut rooms_checked = 0;
     for (k, s) in chosen.steps.iter().enumerate() {
         let t = &py["translations"][k];
         assert!(
@@ -381,11 +382,15 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
                 assert_eq!(line.contains("(collided)"), s.collided, "{line}");
                 if let Some(room) = &s.room {
                     assert!(line.ends_with(&format!(" · {room}")), "{line}");
+                    rooms_checked += 1;
                 }
             }
             None => assert!(py["actions"][k].is_null()),
         }
     }
+    // Most actions lead into a room (a doorway is in none), so the room part of the log was
+    // checked, not skipped.
+    assert!(rooms_checked * 2 >= n, "{rooms_checked} rooms of {n} steps");
     // zson's converter gives the MCAP back as the .rrd zson-eval wrote: the same recordings,
     // and for the chosen episode the same steps, poses, rewards, actions and frames.
     let conv_dir = tempfile::tempdir().unwrap();

@@ -137,7 +137,20 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
         ],
     );
     assert!(o.status.success(), "{}", text(&o));
-    assert!(eval_out.join("episodes.parquet").is_file());
+    // The trained network ran: two episodes of at most 30 steps, by the semnav agent from that
+    // checkpoint, each step with the policy's action probabilities.
+    let rows = zson_record::table::read_table(&eval_out.join("episodes.parquet")).unwrap();
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        assert_eq!(r.agent, "semnav");
+        assert!(
+            r.checkpoint
+                .as_deref()
+                .is_some_and(|c| c.ends_with("checkpoint.zsck")),
+            "{r:?}"
+        );
+        assert!((1..=30).contains(&r.outcome.num_steps), "{r:?}");
+    }
 }
 
 #[test]

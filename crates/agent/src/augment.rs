@@ -169,16 +169,34 @@ mod tests {
     }
 
     #[test]
-    fn a_shift_moves_the_image() {
-        // A one-hot image moves by whole pixels and keeps its value.
-        let mut v = vec![0f32; 3 * 9 * 9];
-        v[4 * 9 + 4] = 1.0;
-        let x = Tensor::from_slice(&v).view([1, 3, 9, 9]);
-        let a = Augment {
-            jitter: 0.0,
-            shift: 2,
-        };
-        let y = a.apply(&x, &mut Rng::new(9));
-        assert!((y.select(1, 0).sum(Kind::Float).double_value(&[]) - 1.0).abs() < 1e-6);
+    fn a_shift_moves_the_image_by_the_offset_drawn() {
+        let mut moved = 0;
+        for seed in 0..8 {
+            // A one-hot pixel at (4, 4) of a 9×9 image, shifts of up to 2 pixels.
+            let mut v = vec![0f32; 3 * 9 * 9];
+            v[4 * 9 + 4] = 1.0;
+            let x = Tensor::from_slice(&v).view([1, 3, 9, 9]);
+            let a = Augment {
+                jitter: 0.0,
+                shift: 2,
+            };
+            let y = a.apply(&x, &mut Rng::new(seed));
+            // The draws `apply` makes for one image: three colour factors, then the offset
+            // (dy, dx) of the crop of the 2-pixel padded image, so the pixel lands at 6 − d.
+            let mut r = Rng::new(seed);
+            for _ in 0..3 {
+                r.range(1.0, 1.0);
+            }
+            let (dy, dx) = (r.below(5), r.below(5));
+            let out = Vec::<f32>::try_from(y.select(1, 0).flatten(0, -1)).unwrap();
+            let lit: Vec<usize> = (0..out.len()).filter(|&k| out[k] > 0.5).collect();
+            assert_eq!(
+                lit,
+                [(6 - dy) * 9 + (6 - dx)],
+                "seed {seed}: offset ({dy}, {dx})"
+            );
+            moved += usize::from((dy, dx) != (2, 2));
+        }
+        assert!(moved >= 4, "only {moved} of 8 draws moved the image");
     }
 }

@@ -200,10 +200,39 @@ mod tests {
         let sr = &c.metrics[0];
         assert!((sr.diff.mean - 29.0 / 30.0).abs() < 1e-9);
         assert!(sr.p_value < 0.001, "{}", sr.p_value);
-        // A run against itself: no difference, p = 1.
-        let same = compare(&a, &a, 0);
-        assert_eq!(same.metrics[1].diff.mean, 0.0);
-        assert!(same.metrics[1].p_value > 0.99);
         assert!(c.table("a", "b").contains("wins 29"));
+    }
+
+    #[test]
+    fn pairs_by_key_with_hand_worked_differences() {
+        // A: (success, SPL) per episode; B lists the same episodes backwards, and one more.
+        let a = [
+            ("0", 1.0, 0.2),
+            ("1", 0.0, 0.4),
+            ("2", 1.0, 0.6),
+            ("3", 0.0, 0.8),
+        ]
+        .map(|(e, s, p)| row(e, s, p));
+        let b = [
+            ("x", 1.0, 1.0),
+            ("3", 0.0, 0.7),
+            ("2", 0.0, 0.9),
+            ("1", 1.0, 0.4),
+            ("0", 1.0, 0.5),
+        ]
+        .map(|(e, s, p)| row(e, s, p));
+        let c = compare(&a, &b, 0);
+        // Paired by episode: B − A is 0, 1, −1, 0 in success (episode 1 won, 2 lost) and
+        // 0.3, 0, 0.3, −0.1 in SPL, mean 0.125.
+        assert_eq!((c.paired, c.unpaired, c.won, c.lost), (4, (0, 1), 1, 1));
+        let m = |name: &str| c.metrics.iter().find(|d| d.metric == name).unwrap();
+        assert!(m("success").diff.mean.abs() < 1e-12);
+        assert!((m("spl").diff.mean - 0.125).abs() < 1e-6);
+        // Of the 8 sign patterns of (0.3, 0.3, 0.1) (the 0 flips nothing), 4 reach |0.5|: p = 1/2,
+        // estimated from 10,000 flips (standard error 0.005).
+        let p = m("spl").p_value;
+        assert!((p - 0.5).abs() < 0.03, "p = {p}");
+        // Success differences 1 and −1: every pattern reaches |0|, p = 1.
+        assert!(m("success").p_value > 0.999);
     }
 }

@@ -377,11 +377,14 @@ mod tests {
 
     #[test]
     fn room_qualified_goals_only_count_matching_rooms() {
+        let (mut kitchen_sinks, mut with_stove) = (0, 0);
         for i in 0..6 {
             let geo = scene(i);
             let nav = NavGrid::new(&geo, 0.18, 0.88);
             if let Some(g) = object_goal(&geo, &nav, Category::Sink, Some(RoomType::Kitchen), None)
             {
+                kitchen_sinks += 1;
+                assert!(g.object_ids().next().is_some());
                 assert_eq!(g.text, "kitchen sink");
                 for k in g.object_ids() {
                     let o = &geo.scene.objects[k as usize];
@@ -389,6 +392,8 @@ mod tests {
                 }
             }
             if let Some(g) = object_goal(&geo, &nav, Category::Sink, None, Some(Category::Stove)) {
+                with_stove += 1;
+                assert!(g.object_ids().next().is_some());
                 assert_eq!(g.text, "a sink and a stove");
                 for k in g.object_ids() {
                     let room = geo.scene.objects[k as usize].room;
@@ -401,6 +406,11 @@ mod tests {
                 }
             }
         }
+        // Both kinds of goal were found and checked, not skipped.
+        assert!(
+            kitchen_sinks > 0 && with_stove > 0,
+            "{kitchen_sinks} kitchen sinks, {with_stove} sinks with a stove"
+        );
     }
 
     #[test]

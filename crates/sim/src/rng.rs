@@ -122,11 +122,39 @@ mod tests {
         let xs: Vec<u32> = (0..8).map(|_| a.next_u32()).collect();
         let ys: Vec<u32> = (0..8).map(|_| b.next_u32()).collect();
         assert_eq!(xs, ys);
-        // Pinned: a change here changes every generated house (bump the generator version).
+        // Pinned (values from an independent Python implementation of the seeding and of
+        // PCG32): a change here changes every generated house (bump the generator version).
         let mut c = Rng::new(0);
-        let first = c.next_u32();
-        assert_eq!(first, Rng::new(0).next_u32());
-        assert_ne!(Rng::new(1).next_u32(), first);
+        let first: Vec<u32> = (0..4).map(|_| c.next_u32()).collect();
+        assert_eq!(
+            first,
+            [3_253_978_517, 481_878_817, 3_518_207_337, 403_016_826]
+        );
+        assert_ne!(Rng::new(1).next_u32(), first[0]);
+    }
+
+    #[test]
+    fn the_stream_is_pcg32_as_its_reference_demo_prints_it() {
+        // pcg32_srandom_r(42, 54) and its first six outputs in pcg-c's pcg32-demo.
+        let mut r = Rng {
+            state: 0,
+            inc: (54 << 1) | 1,
+        };
+        r.next_u32();
+        r.state = r.state.wrapping_add(42);
+        r.next_u32();
+        let xs: Vec<u32> = (0..6).map(|_| r.next_u32()).collect();
+        assert_eq!(
+            xs,
+            [
+                0xa15c_02b7,
+                0x7b47_f409,
+                0xba1d_3330,
+                0x83d2_f293,
+                0xbfa4_784b,
+                0xcbed_606e
+            ]
+        );
     }
 
     #[test]
@@ -148,7 +176,8 @@ mod tests {
     fn seed_for_depends_on_key_and_base() {
         assert_ne!(seed_for(1, "a"), seed_for(1, "b"));
         assert_ne!(seed_for(1, "a"), seed_for(2, "a"));
-        assert_eq!(seed_for(9, "synth/val/3"), seed_for(9, "synth/val/3"));
+        // Pinned, from the same Python implementation: houses are seeded by their ids this way.
+        assert_eq!(seed_for(9, "synth/val/3"), 17_268_362_005_237_015_382);
     }
 
     #[test]
