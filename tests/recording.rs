@@ -944,3 +944,194 @@ fn a_table_of_several_row_groups_reads_back_in_python() {
         );
     }
 }
+
+/// Every `/step` and `/episode` field as Python's `mcap` reader decodes it, against the values
+/// the simulator gives when the episode is played again from its start with the recorded actions
+/// (an independent path: no zson reader or writer in between).
+#[test]
+fn python_reads_every_step_field_the_simulator_produced() {
+    use zson::eval::{EvalOptions, plan};
+    use zson_sim::category::Category;
+    use zson_sim::config::AgentConfig;
+    use zson_sim::dataset::TaskKind;
+    use zson_sim::generator::{SceneGenerator, Split};
+    use zson_sim::geometry::SceneGeometry;
+    use zson_sim::motion::Action;
+    use zson_sim::render::Outputs;
+    use zson_sim::task::Env;
+
+    let dir = tempfile::tempdir().unwrap();
+    let run = Run::new(dir.path(), "replay");
+    // The random agent's short episodes, some of which collide.
+    run.eval(&[
+        "--episodes",
+        "20",
+        "--agent",
+        "random",
+        "--config",
+        "B",
+        "--max-steps",
+        "60",
+    ]);
+    let py = python("read_mcap.py", &[run.mcap.to_str().unwrap()]);
+    let steps = py["step"].as_array().unwrap();
+    let starts: Vec<&Value> = py["episode"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "start")
+        .collect();
+    let ends: Vec<&Value> = py["episode"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "end")
+        .collect();
+    let opts = EvalOptions {
+        dataset: None,
+        scenes_dir: None,
+        task: TaskKind::ObjectNav,
+        split: Split::Val,
+        episodes: 20,
+        agent: "random".into(),
+        config: AgentConfig::B,
+        seed: 0,
+        max_steps: 60,
+        categories: Category::HM3D.to_vec(),
+        threads: 1,
+        shard: None,
+        resume: false,
+        record: None,
+        mcap: None,
+        out: None,
+        jpeg_quality: 90,
+        raw_rgb: false,
+        depth: false,
+        goal_encoder: None,
+        checkpoint: None,
+        argmax: false,
+    };
+    let planned = plan(&opts).unwrap();
+    assert_eq!((planned.len(), starts.len(), ends.len()), (20, 20, 20));
+    let near = |v: &Value, x: f32, what: &str| {
+        let got = v.as_f64().unwrap_or_else(|| panic!("{what}: {v}"));
+        assert!(
+            close(got, f64::from(x)),
+            "{what}: Python {got}, simulator {x}"
+        );
+    };
+    let (mut collided, mut rooms, mut visible) = (0, 0, 0);
+    let mut at = 0;
+    for ((p, start), end) in planned.iter().zip(&starts).zip(&ends) {
+        let ep = &p.episode;
+        assert_eq!(start["scene_id"], ep.scene_id.as_str());
+        assert_eq!(start["episode_id"], ep.episode_id.as_str());
+        near(
+            &start["geodesic_distance"],
+            ep.geodesic_distance,
+            "geodesic_distance",
+        );
+        let scene = SceneGenerator::new()
+            .from_scene_id(&ep.scene_id)
+            .unwrap()
+            .unwrap();
+        let geo = std::sync::Arc::new(SceneGeometry::new(scene).unwrap());
+        let outputs = Outputs {
+            rgb: false,
+            depth: false,
+            semantic: true,
+        };
+        let mut env = Env::new(geo, AgentConfig::B, Some(outputs));
+        env.max_steps = 60;
+        let obs = env.reset(ep).unwrap();
+        let first = &steps[at];
+        assert_eq!(first["step"], 0);
+        assert!(first["action"].is_null() && first["action_name"].is_null());
+        for k in 0..3 {
+            near(&first["position"][k], obs.position[k], "position at reset");
+            near(
+                &start["start_position"][k],
+                obs.position[k],
+                "start_position",
+            );
+        }
+        at += 1;
+        loop {
+            let s = &steps[at];
+            let key = format!("{} ep {} step {}", ep.scene_id, ep.episode_id, s["step"]);
+            assert_eq!(s["scene_id"], ep.scene_id.as_str(), "{key}");
+            assert_eq!(s["episode_id"], ep.episode_id.as_str(), "{key}");
+            let action = Action::from_id(s["action"].as_u64().unwrap() as u8).unwrap();
+            assert_eq!(s["action_name"], action.name(), "{key}");
+            let r = env.step(action).unwrap();
+            assert_eq!(s["step"], r.info.num_steps, "{key}");
+            for k in 0..3 {
+                near(
+                    &s["position"][k],
+                    r.observation.position[k],
+                    &format!("{key} position"),
+                );
+            }
+            for k in 0..4 {
+                near(
+                    &s["rotation"][k],
+                    r.observation.rotation[k],
+                    &format!("{key} rotation"),
+                );
+            }
+            near(&s["reward"], r.reward, &format!("{key} reward"));
+            let t = &r.info.reward_terms;
+            for (i, x) in [
+                t.success,
+                t.angle_success,
+                t.progress,
+                t.angle_progress,
+                t.slack,
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                near(&s["reward_terms"][i], x, &format!("{key} reward term {i}"));
+            }
+            near(
+                &s["distance_to_goal"],
+                r.info.distance_to_goal,
+                &format!("{key} distance"),
+            );
+            near(
+                &s["angle_to_goal"],
+                r.info.angle_to_goal,
+                &format!("{key} angle"),
+            );
+            assert_eq!(s["collided"], r.info.collided, "{key}");
+            assert_eq!(s["room"].as_str(), r.info.room.map(|x| x.name()), "{key}");
+            match r.info.goal_visible {
+                Some(g) => near(&s["goal_visible"], g, &format!("{key} goal_visible")),
+                None => assert!(s["goal_visible"].is_null(), "{key}"),
+            }
+            collided += usize::from(r.info.collided);
+            rooms += usize::from(r.info.room.is_some());
+            visible += usize::from(r.info.goal_visible.is_some_and(|g| g > 0.0));
+            at += 1;
+            if r.done {
+                for (field, x) in [
+                    ("success", r.info.success as u8 as f32),
+                    ("spl", r.info.spl),
+                    ("soft_spl", r.info.soft_spl),
+                    ("path_length", r.info.path_length),
+                ] {
+                    near(&end[field], x, &format!("{key} end {field}"));
+                }
+                assert_eq!(end["num_steps"], r.info.num_steps);
+                assert_eq!(end["collisions.count"], r.info.collisions);
+                break;
+            }
+        }
+    }
+    assert_eq!(at, steps.len(), "every /step message was an episode's");
+    // The fields were exercised, not only equal when empty.
+    assert!(
+        collided > 0 && rooms > 0 && visible > 0,
+        "{collided} collisions, {rooms} rooms, {visible} steps seeing the goal"
+    );
+}
