@@ -80,9 +80,25 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
             .unwrap()
             .ends_with("good.zsonckpt")
     );
-    // The policy's outputs are recorded every step.
-    let s = &eps[0].steps[1];
-    assert!(s.action_probs.is_some() && s.value.is_some());
+    // The policy's outputs are recorded with every action: a distribution over the four
+    // actions that gives the action taken a chance, and a finite value.
+    let mut acted = 0;
+    for ep in &eps {
+        for s in ep.steps.iter().skip(1) {
+            let probs = s.action_probs.as_ref().expect("action probabilities");
+            assert_eq!(probs.len(), 4);
+            assert!(probs.iter().all(|p| (0.0..=1.0).contains(p)), "{probs:?}");
+            assert!((probs.iter().sum::<f32>() - 1.0).abs() < 1e-4, "{probs:?}");
+            let taken = s.action.expect("an action") as usize;
+            assert!(
+                probs[taken] > 0.0,
+                "action {taken} had no chance: {probs:?}"
+            );
+            assert!(s.value.is_some_and(f32::is_finite));
+            acted += 1;
+        }
+    }
+    assert!(acted >= 2);
 
     let small = dir.path().join("small.zsonckpt");
     checkpoint(&small, 16);
