@@ -321,9 +321,7 @@ pub fn mcap_to_rrd(mcaps: &[PathBuf], out: &Path) -> Result<usize> {
     if out.extension().and_then(|e| e.to_str()) != Some("rrd") {
         bail!("--out {}: expected a path ending in .rrd", out.display());
     }
-    let mut tmp = out.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
+    let tmp = out.with_extension("rrd.tmp");
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("--out {}", out.display()))?;
     }

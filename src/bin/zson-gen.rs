@@ -305,8 +305,7 @@ fn generate(
 /// Writes `bytes` to a temporary file beside `path` and renames it into place, so that no
 /// half-written scene file is left looking whole.
 fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
+    let tmp = path.with_extension("json.tmp");
     std::fs::write(&tmp, bytes)?;
     std::fs::rename(&tmp, path)
 }

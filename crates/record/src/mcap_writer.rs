@@ -52,20 +52,6 @@ pub mod topics {
     pub const MAP: &str = "/map";
     /// ImageNav goal image (foxglove.CompressedImage), at each episode's start.
     pub const GOAL_IMAGE: &str = "/goal/image";
-
-    /// Every topic.
-    pub const ALL: [&str; 10] = [
-        EPISODE,
-        STEP,
-        RGB,
-        RGB_RAW,
-        DEPTH,
-        CALIBRATION,
-        TF,
-        SCENE,
-        MAP,
-        GOAL_IMAGE,
-    ];
 }
 
 /// The id of the scene entity every `/scene` message replaces (one house is shown at a time).
@@ -234,7 +220,7 @@ pub struct McapWriter {
     path: PathBuf,
     writer: ::mcap::Writer<BufWriter<File>>,
     /// The channels declared so far, by topic.
-    channels: BTreeMap<&'static str, u16>,
+    channels: BTreeMap<String, u16>,
     /// Log time of the next episode's start.
     clock: u64,
     sequence: u32,
@@ -287,11 +273,8 @@ impl McapWriter {
         if let Some(&id) = self.channels.get(topic) {
             return Ok(id);
         }
-        let (topic, (name, encoding, schema, message_encoding)) = topics::ALL
-            .iter()
-            .find(|t| **t == topic)
-            .and_then(|t| Some((*t, channel_schema(t)?)))
-            .ok_or_else(|| McapError::Format {
+        let (name, encoding, schema, message_encoding) =
+            channel_schema(topic).ok_or_else(|| McapError::Format {
                 path: self.path.clone(),
                 what: format!("no schema for topic {topic}"),
             })?;
@@ -303,7 +286,7 @@ impl McapWriter {
                     .add_channel(s, topic, message_encoding, &BTreeMap::new())
             })
             .map_err(|e| self.mcap_err(e))?;
-        self.channels.insert(topic, id);
+        self.channels.insert(topic.to_string(), id);
         Ok(id)
     }
 

@@ -550,8 +550,11 @@ impl Env {
         let p = self.state.position;
         let d = field.distance(&self.nav, p);
         let sd = ep.success_distance();
+        // ObjectNav's radius is tighter than one step: aim at the nearest view point's own
+        // distance, and stop when inside.
         if d <= sd * 0.999 {
             if let Goal::Image { heading, .. } = ep.goal {
+                // Also face the goal heading (angle success) before stopping.
                 let diff = wrap_angle(heading - self.state.heading);
                 let half = self.config.turn_deg.to_radians() * 0.5;
                 if diff.abs() > half {
@@ -564,6 +567,8 @@ impl Env {
             }
             return Action::Stop;
         }
+        // The heading whose step ends nearest the goal (geodesically), preferring fewer turns;
+        // turn towards it, or step when it is ahead.
         let turn = self.config.turn_deg.to_radians();
         let n = (std::f32::consts::TAU / turn).round().max(1.0) as i32;
         let step = self.config.forward_step;
