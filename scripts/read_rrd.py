@@ -2,6 +2,7 @@
 """Read one episode (recording) out of a multi-recording zson `.rrd` file.
 
 Usage: read_rrd.py PATH RECORDING_ID
+       read_rrd.py PATH --all        # every recording: {"recordings": [...], "episodes": {id: {...}}}
 
 Prints JSON:
   {"recordings": [{"id", "name", "application_id"}...],  # every recording, in file order
@@ -11,6 +12,8 @@ Prints JSON:
    "rgb_sizes", "rgb_sha256",               # EncodedImage:blob at world/agent/camera/rgb
    "translations", "rotations",             # Transform3D at world/agent ([x,y,z], [x,y,z,w])
    "reward", "distance_to_goal", "goal_similarity", "angle_to_goal",  # Scalars at metrics/*
+   "goal_visible", "value",
+   "action_probs",                          # BarChart:values at policy/action_probs (the tensor's buffer)
    "reward_terms",                          # the Scalars batch at reward_terms, a list a step
    "actions",                               # TextLog:text at actions
    "reward_term_names",                     # SeriesLines:names at reward_terms (static)
@@ -44,6 +47,9 @@ TERMS = ("/reward_terms", "Scalars:scalars")
 TERM_NAMES = ("/reward_terms", "SeriesLines:names")
 ACTIONS = ("/actions", "TextLog:text")
 GOAL_IMAGE = ("/episode/goal_image", "EncodedImage:blob")
+VISIBLE = ("/metrics/goal_visible", "Scalars:scalars")
+VALUE = ("/metrics/value", "Scalars:scalars")
+PROBS = ("/policy/action_probs", "BarChart:values")
 
 
 def _column(rb: pa.RecordBatch, component: str) -> pa.Array | None:
@@ -132,6 +138,43 @@ def read_columns(
     return {w: {s: v for s, (_, v) in d.items()} for w, d in rows.items()}
 
 
+def episode(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> dict[str, Any]:
+    """The step fields of one recording, aligned with its sorted `step` values."""
+    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST, SIM, ANGLE, TERMS, ACTIONS, VISIBLE, VALUE, PROBS]
+    cols = read_columns(reader, entry, wanted)
+    steps = sorted(set().union(*(cols[w].keys() for w in wanted)))
+
+    def first(w: tuple[str, str]) -> list[Any]:  # first instance of each row's batch
+        return [cols[w][s][0] if cols[w].get(s) else None for s in steps]
+
+    def whole(w: tuple[str, str]) -> list[Any]:  # each row's whole batch
+        return [cols[w].get(s) for s in steps]
+
+    blobs = [bytes(b) if b is not None else None for b in first(RGB)]
+    goal_blob = static_cell(reader, entry, *GOAL_IMAGE)
+    goal_image = hashlib.sha256(bytes(goal_blob[0])).hexdigest() if goal_blob else None
+    return {
+        "steps": steps,
+        "rgb_sizes": [len(b) if b is not None else None for b in blobs],
+        "rgb_sha256": [hashlib.sha256(b).hexdigest() if b is not None else None for b in blobs],
+        "translations": first(TRANSLATION),
+        "rotations": first(ROTATION),
+        "reward": first(REWARD),
+        "distance_to_goal": first(DIST),
+        "goal_similarity": first(SIM),
+        "angle_to_goal": first(ANGLE),
+        "goal_visible": first(VISIBLE),
+        "value": first(VALUE),
+        "reward_terms": whole(TERMS),
+        # A BarChart's values are one tensor a row: its flat buffer.
+        "action_probs": [c[0]["buffer"] if c else None for c in whole(PROBS)],
+        "actions": first(ACTIONS),
+        "reward_term_names": static_cell(reader, entry, *TERM_NAMES),
+        "goal_image_sha256": goal_image,
+        "timelines": timelines(reader, entry),
+    }
+
+
 def main(argv: list[str]) -> int:
     if len(argv) != 3:
         print(__doc__, file=sys.stderr)
@@ -143,46 +186,23 @@ def main(argv: list[str]) -> int:
         {"id": e.recording_id, "name": recording_name(reader, e), "application_id": e.application_id}
         for e in entries
     ]
+    if rec_id == "--all":
+        result = {"recordings": recordings, "episodes": {e.recording_id: episode(reader, e) for e in entries}}
+        json.dump(result, sys.stdout)
+        print()
+        return 0
     entry = next((e for e in entries if e.recording_id == rec_id), None)
     if entry is None:
         print(f"no recording {rec_id!r} in {path}; have {[e.recording_id for e in entries]}", file=sys.stderr)
         return 1
-
-    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST, SIM, ANGLE, TERMS, ACTIONS]
-    cols = read_columns(reader, entry, wanted)
-    steps = sorted(set().union(*(cols[w].keys() for w in wanted)))
-
-    def first(w: tuple[str, str]) -> list[Any]:  # first instance of each row's batch
-        return [cols[w][s][0] if cols[w].get(s) else None for s in steps]
-
-    blobs = [bytes(b) if b is not None else None for b in first(RGB)]
-    goal_blob = static_cell(reader, entry, *GOAL_IMAGE)
-    goal_image = hashlib.sha256(bytes(goal_blob[0])).hexdigest() if goal_blob else None
     # The layout: the views of the file's blueprint store(s).
     views = set()
     for bp in reader.blueprints():
         for chunk in _stream(reader, bp):
-            path = chunk.entity_path
-            if path.startswith("/view/") and path.count("/") == 2:
-                views.add(path)
-    result = {
-        "recordings": recordings,
-        "blueprint_views": len(views),
-        "steps": steps,
-        "rgb_sizes": [len(b) if b is not None else None for b in blobs],
-        "rgb_sha256": [hashlib.sha256(b).hexdigest() if b is not None else None for b in blobs],
-        "translations": first(TRANSLATION),
-        "rotations": first(ROTATION),
-        "reward": first(REWARD),
-        "distance_to_goal": first(DIST),
-        "goal_similarity": first(SIM),
-        "angle_to_goal": first(ANGLE),
-        "reward_terms": [cols[TERMS].get(s) for s in steps],
-        "actions": first(ACTIONS),
-        "reward_term_names": static_cell(reader, entry, *TERM_NAMES),
-        "goal_image_sha256": goal_image,
-        "timelines": timelines(reader, entry),
-    }
+            p = chunk.entity_path
+            if p.startswith("/view/") and p.count("/") == 2:
+                views.add(p)
+    result = {"recordings": recordings, "blueprint_views": len(views), **episode(reader, entry)}
     json.dump(result, sys.stdout)
     print()
     return 0

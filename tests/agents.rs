@@ -4,6 +4,19 @@
 use std::process::Command;
 
 use zson_record::table::read_table;
+use zson_record::tools::PythonEnv;
+
+/// Every recording of a `.rrd` as rerun's Python SDK reads it (scripts/read_rrd.py --all).
+fn read_rrd_all(rrd: &std::path::Path) -> serde_json::Value {
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().expect("the project's Python");
+    cmd.arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_rrd.py"))
+        .arg(rrd)
+        .arg("--all");
+    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+    assert!(ok, "read_rrd.py failed:\n{err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("read_rrd.py: {e}: {out}"))
+}
 
 fn eval(out: &std::path::Path, extra: &[&str]) {
     let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
@@ -50,7 +63,10 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
     let good = dir.path().join("good.zsonckpt");
     checkpoint(&good, 1024);
     let mcap = dir.path().join("s.mcap");
+    let rrd = dir.path().join("s.rrd");
     let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
+        .arg("--record")
+        .arg(&rrd)
         .args([
             "--agent",
             "semnav",
@@ -99,6 +115,41 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
         }
     }
     assert!(acted >= 2);
+    // rerun's SDK reads the same distributions and values out of the .rrd, step by step.
+    let rr = read_rrd_all(&rrd);
+    for ep in &eps {
+        let id = format!("{}/{}", ep.start.scene_id, ep.start.episode_id);
+        let r = &rr["episodes"][id.as_str()];
+        assert_eq!(r["steps"].as_array().unwrap().len(), ep.steps.len(), "{id}");
+        for (k, s) in ep.steps.iter().enumerate() {
+            match (&s.action_probs, s.value) {
+                (Some(probs), Some(value)) => {
+                    let got: Vec<f64> = r["action_probs"][k]
+                        .as_array()
+                        .unwrap_or_else(|| panic!("{id} step {k}: no action_probs in the .rrd"))
+                        .iter()
+                        .map(|v| v.as_f64().unwrap())
+                        .collect();
+                    assert_eq!(got.len(), 4);
+                    for (g, p) in got.iter().zip(probs) {
+                        assert!(
+                            (g - f64::from(*p)).abs() < 1e-6,
+                            "{id} step {k}: {got:?} vs {probs:?}"
+                        );
+                    }
+                    let v = r["value"][k].as_f64().unwrap();
+                    assert!(
+                        (v - f64::from(value)).abs() < 1e-5,
+                        "{id} step {k}: value {v} vs {value}"
+                    );
+                }
+                _ => assert!(
+                    r["action_probs"][k].is_null() && r["value"][k].is_null(),
+                    "{id} step {k}"
+                ),
+            }
+        }
+    }
 
     let small = dir.path().join("small.zsonckpt");
     checkpoint(&small, 16);

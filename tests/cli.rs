@@ -47,6 +47,7 @@ fn verify_rrd(path: &Path) {
 fn oracle_objectnav_run_records_and_succeeds() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("demo.rrd");
+    let mcap = dir.path().join("demo.mcap");
     let o = run(
         EVAL,
         &[
@@ -56,6 +57,8 @@ fn oracle_objectnav_run_records_and_succeeds() {
             "oracle",
             "--record",
             rrd.to_str().unwrap(),
+            "--mcap",
+            mcap.to_str().unwrap(),
             "--out",
             dir.path().to_str().unwrap(),
         ],
@@ -73,6 +76,46 @@ fn oracle_objectnav_run_records_and_succeeds() {
     );
     assert!(summary["overall"]["spl"].as_f64().unwrap() > 0.8);
     verify_rrd(&rrd);
+    // Judged without the simulator's distance field: each episode ends with STOP beside an
+    // instance of its goal category (within the 1 m view-point radius and the 0.1 m success
+    // distance of the box's footprint, taken here as its bounding circle), having walked at
+    // least the straight line from where it started.
+    let eps = zson_record::mcap_reader::read_episodes(&mcap, Default::default()).unwrap();
+    assert_eq!(eps.len(), 3);
+    for ep in &eps {
+        let last = ep.steps.last().unwrap();
+        assert_eq!(
+            last.action_name.as_deref(),
+            Some("STOP"),
+            "{}",
+            ep.start.episode_id
+        );
+        let cat = ep.start.goal_category.as_deref().unwrap();
+        let (x, z) = (last.position[0], last.position[2]);
+        let nearest = ep
+            .start
+            .boxes
+            .iter()
+            .filter(|b| b.label == cat)
+            .map(|b| {
+                let reach = b.half_size[0].hypot(b.half_size[2]);
+                (b.center[0] - x).hypot(b.center[2] - z) - reach
+            })
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            nearest <= 1.1,
+            "ep {} stopped {nearest:.2} m from any {cat}",
+            ep.start.episode_id
+        );
+        let s = ep.start.start_position;
+        let straight = (s[0] - x).hypot(s[2] - z);
+        assert!(
+            ep.outcome.path_length >= straight - 1e-3,
+            "ep {}",
+            ep.start.episode_id
+        );
+        assert!(ep.outcome.path_length >= ep.start.geodesic_distance - 0.1 - 1e-3);
+    }
 }
 
 #[test]
@@ -104,7 +147,26 @@ fn random_agent_at_configuration_a_imagenav() {
             .unwrap();
     assert_eq!(summary["config"], "A");
     assert_eq!(summary["task"], "imagenav");
+    assert_eq!(summary["episodes"], 2);
     verify_rrd(&rrd);
+    // The table holds the two episodes, each within the step limit, and the summary's success
+    // rate is their mean.
+    let rows = zson_record::table::read_table(&dir.path().join("episodes.parquet")).unwrap();
+    assert_eq!(rows.len(), 2);
+    assert!(
+        rows.iter()
+            .all(|r| r.outcome.num_steps <= 40 && r.task == "imagenav"),
+        "{rows:?}"
+    );
+    let sr = rows
+        .iter()
+        .map(|r| f64::from(r.outcome.success))
+        .sum::<f64>()
+        / 2.0;
+    assert!(
+        (summary["overall"]["success"].as_f64().unwrap() - sr).abs() < 1e-9,
+        "{summary}"
+    );
 }
 
 #[test]
@@ -578,6 +640,78 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         let svg = std::fs::read_to_string(plots.join(format!("{chart}.svg"))).unwrap();
         assert!(svg.contains("<svg"), "{chart}.svg");
     }
+    // What the charts draw, read back out of the SVGs (scripts/read_plot.py), against the
+    // episode table: each category's success rate, the episode count, the failures.
+    let read_plot = |chart: &str| -> serde_json::Value {
+        let env = PythonEnv::locate();
+        let mut cmd = env.python().expect("python");
+        cmd.arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_plot.py"))
+            .arg(plots.join(format!("{chart}.svg")));
+        let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+        assert!(ok, "read_plot.py {chart}: {err}");
+        serde_json::from_str(&out).unwrap()
+    };
+    let mut by_cat: std::collections::BTreeMap<String, (f64, f64)> = Default::default();
+    for r in &rb {
+        let e = by_cat.entry(r.goal_category.clone().unwrap()).or_default();
+        e.0 += f64::from(r.outcome.success);
+        e.1 += 1.0;
+    }
+    let v = read_plot("sr_by_category");
+    let bars: Vec<(String, f64)> = v["bars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|b| b["fill"] == "#1F77B4")
+        .map(|b| {
+            (
+                b["group"].as_str().unwrap().to_string(),
+                b["top"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    // A rate of 0 draws a bar of no height, which is still a rectangle.
+    assert_eq!(bars.len(), by_cat.len(), "{bars:?} vs {by_cat:?}");
+    for ((cat, top), (want_cat, (k, n))) in bars.iter().zip(&by_cat) {
+        assert_eq!(cat, want_cat);
+        assert!(
+            (top - k / n).abs() < 0.005,
+            "{cat}: drawn {top}, table {}",
+            k / n
+        );
+    }
+    let v = read_plot("episode_length");
+    let counted: f64 = v["bars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|b| b["fill"] == "#1F77B4")
+        .map(|b| b["top"].as_f64().unwrap().round())
+        .sum();
+    assert_eq!(counted, 4.0, "the histogram counts every episode once");
+    let v = read_plot("failure_modes");
+    let stacked_top = v["bars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["top"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    let failed_b = rb.iter().filter(|r| r.outcome.success < 0.5).count();
+    assert!(
+        failed_b == 0 || (stacked_top.round() as usize) <= failed_b,
+        "{stacked_top} of {failed_b}"
+    );
+    let total: f64 = v["bars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["top"].as_f64().unwrap() - b["bottom"].as_f64().unwrap())
+        .sum();
+    assert_eq!(
+        total.round() as usize,
+        failed_b,
+        "one layer part per failed episode"
+    );
     // Triage of the random run, whose failures the table counts: one section a failed episode,
     // each with a recording that rerun accepts.
     let failed = ra.iter().filter(|r| r.outcome.success < 0.5).count();

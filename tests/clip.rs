@@ -154,7 +154,49 @@ fn zson_eval_records_clip_embeddings_and_similarities() {
             .unwrap()
             .starts_with("clip:")
     );
-    assert!(eps[0].steps.iter().all(|s| s.goal_similarity.is_some()));
+    // The recorded embedding is the model's for the goal's text, and each step's similarity is
+    // the model's for the view rendered again at the recorded pose.
+    let enc = ClipEncoder::load(&good, tch::Device::Cpu).unwrap();
+    let ep = &eps[0];
+    let goal = enc.embed_text(&ep.start.goal).unwrap();
+    let recorded = ep.start.goal_embedding.as_ref().unwrap();
+    for (a, b) in recorded.iter().zip(&goal) {
+        assert!(
+            (a - b).abs() < 1e-5,
+            "goal embedding {recorded:?} vs {goal:?}"
+        );
+    }
+    let scene = SceneGenerator::new()
+        .from_scene_id(&ep.start.scene_id)
+        .unwrap()
+        .unwrap();
+    let geo = SceneGeometry::new(scene).unwrap();
+    let cam = AgentConfig::A.camera;
+    let mut frame = Frame::default();
+    let mut sims = Vec::new();
+    for s in &ep.steps {
+        let heading = zson_sim::geom::quaternion_heading(s.rotation);
+        let at = Vec2::new(s.position[0], s.position[2]);
+        Renderer::new().render(&geo, &cam, at, heading, Outputs::ALL, &mut frame);
+        let v = enc
+            .embed_view(View {
+                frame: &frame,
+                geometry: &geo,
+            })
+            .unwrap();
+        let want = similarity(&v, &goal);
+        let got = s.goal_similarity.expect("a similarity at every step");
+        assert!(
+            (got - want).abs() < 1e-4,
+            "step {}: recorded {got}, model {want}",
+            s.step
+        );
+        sims.push(got);
+    }
+    // The views differ, so the similarities do: a constant would not be the model's.
+    let spread = sims.iter().copied().fold(f32::MIN, f32::max)
+        - sims.iter().copied().fold(f32::MAX, f32::min);
+    assert!(sims.len() > 2 && spread > 1e-4, "{sims:?}");
     // A bad archive fails before any episode, naming the flag and the file.
     let out = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
         .args(["--episodes", "1", "--goal-encoder"])

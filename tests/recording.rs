@@ -974,6 +974,8 @@ fn python_reads_every_step_field_the_simulator_produced() {
         "60",
     ]);
     let py = python("read_mcap.py", &[run.mcap.to_str().unwrap()]);
+    // The same episodes as rerun's SDK reads them from the .rrd.
+    let rrd = python("read_rrd.py", &[run.rrd.to_str().unwrap(), "--all"]);
     let steps = py["step"].as_array().unwrap();
     let starts: Vec<&Value> = py["episode"]
         .as_array()
@@ -1044,6 +1046,25 @@ fn python_reads_every_step_field_the_simulator_produced() {
         let mut env = Env::new(geo, AgentConfig::B, Some(outputs));
         env.max_steps = 60;
         let obs = env.reset(ep).unwrap();
+        let rr = &rrd["episodes"][format!("{}/{}", ep.scene_id, ep.episode_id)];
+        assert!(
+            rr.is_object(),
+            "no recording for {} ep {}",
+            ep.scene_id,
+            ep.episode_id
+        );
+        let mut row = 0usize; // the .rrd's row for the step (its steps are sorted, from 0)
+        assert_eq!(rr["steps"][0], 0);
+        // The agent's entity is where its camera is: at the camera's height above its position.
+        let mount = AgentConfig::B.camera.mount_height;
+        let at_camera = |p: [f32; 3]| [p[0], p[1] + mount, p[2]];
+        for k in 0..3 {
+            near(
+                &rr["translations"][0][k],
+                at_camera(obs.position)[k],
+                "rrd position at reset",
+            );
+        }
         let first = &steps[at];
         assert_eq!(first["step"], 0);
         assert!(first["action"].is_null() && first["action_name"].is_null());
@@ -1109,6 +1130,76 @@ fn python_reads_every_step_field_the_simulator_produced() {
                 Some(g) => near(&s["goal_visible"], g, &format!("{key} goal_visible")),
                 None => assert!(s["goal_visible"].is_null(), "{key}"),
             }
+            // rerun's SDK on the .rrd: the same step, read from its own entities.
+            row += 1;
+            assert_eq!(rr["steps"][row], r.info.num_steps, "{key} rrd step");
+            for k in 0..3 {
+                near(
+                    &rr["translations"][row][k],
+                    at_camera(r.observation.position)[k],
+                    &format!("{key} rrd position"),
+                );
+            }
+            for k in 0..4 {
+                near(
+                    &rr["rotations"][row][k],
+                    r.observation.rotation[k],
+                    &format!("{key} rrd rotation"),
+                );
+            }
+            near(&rr["reward"][row], r.reward, &format!("{key} rrd reward"));
+            for (i, x) in [
+                t.success,
+                t.angle_success,
+                t.progress,
+                t.angle_progress,
+                t.slack,
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                near(
+                    &rr["reward_terms"][row][i],
+                    x,
+                    &format!("{key} rrd reward term {i}"),
+                );
+            }
+            if r.info.distance_to_goal.is_finite() {
+                near(
+                    &rr["distance_to_goal"][row],
+                    r.info.distance_to_goal,
+                    &format!("{key} rrd distance"),
+                );
+            }
+            match r.info.goal_visible {
+                Some(g) => near(
+                    &rr["goal_visible"][row],
+                    g,
+                    &format!("{key} rrd goal_visible"),
+                ),
+                None => assert!(rr["goal_visible"][row].is_null(), "{key}"),
+            }
+            // The action log line: the action, "(collided)" when it did, the room it led to.
+            let line = rr["actions"][row]
+                .as_str()
+                .unwrap_or_else(|| panic!("{key}: no action logged"));
+            let want = format!(
+                "{}{}{}",
+                action.name(),
+                if r.info.collided { " (collided)" } else { "" },
+                r.info
+                    .room
+                    .map_or(String::new(), |x| format!(" · {}", x.name()))
+            );
+            assert_eq!(line, want, "{key} rrd action log");
+            // The random agent draws each of the four actions with probability 1/4, and has no
+            // value estimate.
+            assert_eq!(
+                rr["action_probs"][row],
+                serde_json::json!([0.25, 0.25, 0.25, 0.25]),
+                "{key}"
+            );
+            assert!(rr["value"][row].is_null(), "{key}");
             collided += usize::from(r.info.collided);
             rooms += usize::from(r.info.room.is_some());
             visible += usize::from(r.info.goal_visible.is_some_and(|g| g > 0.0));
@@ -1124,6 +1215,11 @@ fn python_reads_every_step_field_the_simulator_produced() {
                 }
                 assert_eq!(end["num_steps"], r.info.num_steps);
                 assert_eq!(end["collisions.count"], r.info.collisions);
+                assert_eq!(
+                    rr["steps"].as_array().unwrap().len(),
+                    row + 1,
+                    "{key}: rrd rows"
+                );
                 break;
             }
         }

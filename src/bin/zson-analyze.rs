@@ -36,8 +36,8 @@ enum Command {
         /// (shards and runs together).
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
-        /// Group by goal_category, scene_id, config, run, agent or difficulty (geodesic start
-        /// distance: <3, 3-5, >=5 m).
+        /// Group by task, goal_category, scene_id, config, run, agent, difficulty (geodesic
+        /// start distance: <3, 3-5, >=5 m) or distance_bin (2 m bins).
         #[arg(long, default_value = "goal_category")]
         by: String,
         /// Output: table, csv, json or markdown.

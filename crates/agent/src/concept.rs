@@ -419,15 +419,15 @@ mod tests {
         assert_eq!(image(&e, Category::Bed), image(&enc(), Category::Bed));
     }
 
-    #[test]
-    fn clip_like_numbers_matched_unmatched_and_the_modality_gap() {
-        let e = enc();
+    /// The matched and unmatched image–text cosines over the 25 categories (unrelated pairs
+    /// only) and the distance between the image and text centroids, as measured on `e`.
+    fn measured(e: &ConceptEncoder) -> (f32, f32, f32) {
         let (mut matched, mut unmatched, mut n_un) = (0.0, 0.0, 0);
-        let mut ci = vec![0.0f32; 1024];
-        let mut ct = vec![0.0f32; 1024];
+        let mut ci = vec![0.0f32; e.params.dim];
+        let mut ct = vec![0.0f32; e.params.dim];
         for a in Category::ALL {
-            let ia = image(&e, a);
-            let ta = text(&e, a.name());
+            let ia = image(e, a);
+            let ta = text(e, a.name());
             matched += similarity(&ia, &ta);
             ci.iter_mut().zip(&ia).for_each(|(x, y)| *x += y / 25.0);
             ct.iter_mut().zip(&ta).for_each(|(x, y)| *x += y / 25.0);
@@ -436,21 +436,83 @@ mod tests {
                     .iter()
                     .any(|(_, m)| m.contains(&a) && m.contains(&b));
                 if a != b && !related {
-                    unmatched += similarity(&ia, &text(&e, b.name()));
+                    unmatched += similarity(&ia, &text(e, b.name()));
                     n_un += 1;
                 }
             }
         }
-        let (matched, unmatched) = (matched / 25.0, unmatched / n_un as f32);
-        assert!((0.25..0.35).contains(&matched), "matched {matched}");
-        assert!((0.10..0.20).contains(&unmatched), "unmatched {unmatched}");
         let gap: f32 = ci
             .iter()
             .zip(&ct)
             .map(|(a, b)| (a - b) * (a - b))
             .sum::<f32>()
             .sqrt();
-        assert!((0.74..0.90).contains(&gap), "modality gap {gap}");
+        (matched / 25.0, unmatched / n_un as f32, gap)
+    }
+
+    /// What the construction predicts (module documentation) for unit content c, c' (equal
+    /// for a matched pair, nearly orthogonal otherwise) and the encoder's fixed unit directions
+    /// u (common), m, m' (image, text): an image is (c + a·u + g·m + η·n)/√S and a text
+    /// (c' + a·u + g·m' + η·n')/√S', with S = 1 + a² + g² + η² + 2ag·u·m (the per-input noise
+    /// n and the contents nearly orthogonal to everything in 1024 dimensions). Their cosine is
+    /// (c·c' + a² + ag·(u·m + u·m') + g²·m·m')/√(S·S'); the image and text centroids differ by
+    /// g·(m − m') scaled by 1/√S and 1/√S'.
+    fn predicted(e: &ConceptEncoder) -> (f32, f32, f32) {
+        let p = &e.params;
+        let dot = |x: &[f32], y: &[f32]| similarity(x, y);
+        let (a, g, n) = (p.common, p.gap, p.noise);
+        let (um, ut, mt) = (
+            dot(&e.common, &e.image_dir),
+            dot(&e.common, &e.text_dir),
+            dot(&e.image_dir, &e.text_dir),
+        );
+        let si = 1.0 + a * a + g * g + n * n + 2.0 * a * g * um;
+        let st = 1.0 + a * a + g * g + n * n + 2.0 * a * g * ut;
+        let shared = a * a + a * g * (um + ut) + g * g * mt;
+        let norm = (si * st).sqrt();
+        let gap: f32 = (0..p.dim)
+            .map(|i| {
+                let d = g * (e.image_dir[i] / si.sqrt() - e.text_dir[i] / st.sqrt())
+                    + a * e.common[i] * (1.0 / si.sqrt() - 1.0 / st.sqrt());
+                d * d
+            })
+            .sum::<f32>()
+            .sqrt();
+        ((1.0 + shared) / norm, shared / norm, gap)
+    }
+
+    #[test]
+    fn clip_like_numbers_follow_from_the_parameters() {
+        // The defaults give CLIP's numbers (about 0.30, 0.15 and 0.82), and another setting
+        // gives what the same formulas say for it: the encoder is the construction, not tuned
+        // constants. Random unit vectors in 1024 dimensions have cosines of about ±0.03, so
+        // means over 25 (and 500) pairs sit within 0.02 of the prediction; the centroids of 25
+        // noise vectors add about 1/5 of the noise's share to the gap.
+        let other = ConceptParams {
+            common: 0.5,
+            gap: 1.0,
+            noise: 1.0,
+            ..ConceptParams::default()
+        };
+        for (p, clip_like) in [(ConceptParams::default(), true), (other, false)] {
+            let e = ConceptEncoder::new(p.clone());
+            let (m, u, g) = measured(&e);
+            let (pm, pu, pg) = predicted(&e);
+            assert!((m - pm).abs() < 0.02, "matched {m}, predicted {pm} ({p:?})");
+            assert!(
+                (u - pu).abs() < 0.02,
+                "unmatched {u}, predicted {pu} ({p:?})"
+            );
+            assert!((g - pg).abs() < 0.06, "gap {g}, predicted {pg} ({p:?})");
+            if clip_like {
+                // CLIP's numbers, as the module documentation gives them.
+                assert!(
+                    (m - 0.30).abs() < 0.03 && (u - 0.15).abs() < 0.03,
+                    "{m} {u}"
+                );
+                assert!((g - 0.82).abs() < 0.06, "{g}");
+            }
+        }
     }
 
     #[test]

@@ -456,6 +456,8 @@ impl FrontierPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encoder::EncoderError;
+    use std::f32::consts::FRAC_PI_2;
     use std::sync::Arc;
     use zson_sim::config::AgentConfig;
     use zson_sim::generator::{SceneGenerator, Split};
@@ -503,5 +505,258 @@ mod tests {
         );
         assert_eq!(turn_or_go(pos, 0.0, Vec2::new(-2.0, 0.0)), Action::TurnLeft);
         assert_eq!(turn_or_go(pos, 0.0, Vec2::new(2.0, 0.0)), Action::TurnRight);
+    }
+
+    // A goal encoder that sees only semantic id 7: a view whose fraction c of pixels are 7
+    // embeds as [c, 1 - c] normalised, and every text as [1, 0], so a patch's similarity to the
+    // goal is c / sqrt(c² + (1 - c)²): 1 for a patch all 7, 0 for one with none.
+    struct SevenEncoder;
+
+    impl GoalEncoder for SevenEncoder {
+        fn name(&self) -> String {
+            "seven".into()
+        }
+
+        fn dim(&self) -> usize {
+            2
+        }
+
+        fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {
+            let s = &view.frame.semantic;
+            let c = if s.is_empty() {
+                0.0
+            } else {
+                s.iter().filter(|&&id| id == 7).count() as f32 / s.len() as f32
+            };
+            let norm = (c * c + (1.0 - c) * (1.0 - c)).sqrt();
+            Ok(vec![c / norm, (1.0 - c) / norm])
+        }
+
+        fn embed_text(&self, _text: &str) -> Result<Vec<f32>, EncoderError> {
+            Ok(vec![1.0, 0.0])
+        }
+    }
+
+    // Side of the hand-made maps: 6 m of 0.5 m cells (both exact in binary).
+    const N: usize = 12;
+
+    fn at(x: usize, z: usize) -> usize {
+        z * N + x
+    }
+
+    // A 12×12 map with its origin at (0, 0), every cell free.
+    fn open_policy(min_cluster: usize) -> FrontierPolicy {
+        let mut p = FrontierPolicy::new(
+            FrontierParams {
+                map_size: 6.0,
+                cell: 0.5,
+                min_cluster,
+                ..Default::default()
+            },
+            Box::new(SevenEncoder),
+        );
+        assert_eq!(p.n, N);
+        assert_eq!(p.origin, Vec2::ZERO);
+        p.map.iter_mut().for_each(|c| *c = FREE);
+        p
+    }
+
+    // A `w`×`h` frame, id 0 at depth 5 everywhere but in the listed patches (px, py, rows,
+    // depth) of the 3×3 grid: their top `rows` rows are id 7, and the whole patch is at `depth`.
+    fn frame_with(w: usize, h: usize, patches: &[(usize, usize, usize, f32)]) -> Frame {
+        let mut frame = Frame {
+            width: w,
+            height: h,
+            depth: vec![5.0; w * h],
+            semantic: vec![0; w * h],
+            ..Default::default()
+        };
+        let (pw, ph) = (w / 3, h / 3);
+        for &(px, py, rows, depth) in patches {
+            for y in py * ph..(py + 1) * ph {
+                for x in px * pw..(px + 1) * pw {
+                    frame.depth[y * w + x] = depth;
+                    if y < py * ph + rows {
+                        frame.semantic[y * w + x] = 7;
+                    }
+                }
+            }
+        }
+        frame
+    }
+
+    #[test]
+    fn frontier_is_the_nearest_cell_of_the_nearest_large_enough_cluster() {
+        let env = env();
+        let mut p = open_policy(5);
+        // Unknown pockets (x, z) in an otherwise free map, start at (5, 8):
+        // near: (4..=6, 5); frontier (3,5), (7,5), (4..=6, 4), (4..=6, 6): one 8-cluster of 8.
+        // far: (4..=6, 1); frontier (3,1), (7,1), (4..=6, 0), (4..=6, 2): 8 cells.
+        // small: (5, 10); frontier (5,9), (4,10), (6,10), (5,11): 4 cells < min_cluster 5.
+        for x in 4..=6 {
+            p.map[at(x, 5)] = UNKNOWN;
+            p.map[at(x, 1)] = UNKNOWN;
+        }
+        p.map[at(5, 10)] = UNKNOWN;
+        let start = at(5, 8);
+        // No obstacles: traversable is exactly the free cells.
+        let ok = p.traversable(&env);
+        assert_eq!(ok.iter().filter(|&&o| o).count(), N * N - 7);
+        let (_, dist) = p.search(start, &ok);
+        // Straight up or down column 5: the small cluster's (5,9) is 1 step, the near one's (5,6)
+        // 2; (4,6) and (6,6) are 3.
+        assert_eq!(dist[at(5, 9)], 1);
+        assert_eq!(dist[at(5, 6)], 2);
+        assert_eq!(dist[at(4, 6)], 3);
+        // The nearer small cluster is skipped: (5, 6) = 6 * 12 + 5 = 77.
+        assert_eq!(p.frontier(&ok, &dist), Some(77));
+        // It is skipped for its size alone: at min_cluster 4 its (5, 9) = 9 * 12 + 5 = 113 wins.
+        p.params.min_cluster = 4;
+        assert_eq!(p.frontier(&ok, &dist), Some(113));
+        // The near cluster has exactly 8 cells (and so has the far one): kept at 8, none at 9.
+        p.params.min_cluster = 8;
+        assert_eq!(p.frontier(&ok, &dist), Some(77));
+        p.params.min_cluster = 9;
+        assert_eq!(p.frontier(&ok, &dist), None);
+
+        // Without the near pocket, the far cluster's (5, 2) = 2 * 12 + 5 = 29, 6 steps straight
+        // up column 5, is chosen ((4,2) and (6,2) are 7, (3,1) and (7,1) 9).
+        p.params.min_cluster = 5;
+        for x in 4..=6 {
+            p.map[at(x, 5)] = FREE;
+        }
+        let ok = p.traversable(&env);
+        let (_, dist) = p.search(start, &ok);
+        assert_eq!(dist[at(5, 2)], 6);
+        assert_eq!(p.frontier(&ok, &dist), Some(29));
+
+        // With nothing unknown there is no frontier at all.
+        p.map.iter_mut().for_each(|c| *c = FREE);
+        let ok = p.traversable(&env);
+        let (_, dist) = p.search(start, &ok);
+        assert_eq!(p.frontier(&ok, &dist), None);
+    }
+
+    fn near(q: Vec2, x: f32, z: f32) -> bool {
+        (q.x - x).abs() < 1e-4 && (q.y - z).abs() < 1e-4
+    }
+
+    #[test]
+    fn localise_projects_the_best_patch_centre_along_its_ray_at_its_depth() {
+        let env = env();
+        let cam = env.config().camera;
+        let (w, h) = (cam.width, cam.height);
+        // Camera B: 640×480, 79° hfov, so 3×3 patches of 213×160 pixels and
+        // f = 320 / tan(39.5°) = 388.191, principal point (320, 240).
+        assert_eq!((w, h), (640, 480));
+        // Patch (2, 1) all 7 at depth 2: similarity 1. Patch (0, 0) 60% 7 (96 of 160 rows) at
+        // depth 5: [0.6, 0.4] / 0.7211, similarity 0.832, above the threshold but not the best.
+        let frame = frame_with(w, h, &[(0, 0, 96, 5.0), (2, 1, 160, 2.0)]);
+        let mut p = FrontierPolicy::new(FrontierParams::default(), Box::new(SevenEncoder));
+        p.goal = Some(vec![1.0, 0.0]);
+        let pos = Vec2::new(1.0, 1.0);
+        // Patch (2, 1)'s centre pixel: u = 2 * 213 + 213 / 2 = 532, v = 160 + 80 = 240, so
+        // lateral = (532 + 0.5 - 320) / 388.191 = 0.547411.
+        let lateral = (532.5 - cam.principal().0) / cam.focal();
+        assert!((lateral - 0.547411).abs() < 1e-5, "{lateral}");
+        // Heading 0: forward (0, -1), right (1, 0): pos + 2 * (lateral, -1) = (2.094822, -1).
+        let q = p.localise(&frame, pos, 0.0, &env).unwrap();
+        assert!(near(q, 2.094822, -1.0), "{q:?}");
+        // Heading π/2: forward (-1, 0), right (0, -1): pos + 2 * (-1, -lateral) = (-1, -0.094822).
+        let q = p.localise(&frame, pos, FRAC_PI_2, &env).unwrap();
+        assert!(near(q, -1.0, -0.094822), "{q:?}");
+
+        // The threshold is inclusive: at exactly the best similarity (1) it still localises.
+        p.params.threshold = 1.0;
+        let q = p.localise(&frame, pos, 0.0, &env).unwrap();
+        assert!(near(q, 2.094822, -1.0), "{q:?}");
+        // Above the best similarity: nothing.
+        p.params.threshold = 1.5;
+        assert_eq!(p.localise(&frame, pos, 0.0, &env), None);
+
+        // With only the 60% patch: it wins at the default threshold. Its centre pixel is
+        // u = 106, v = 80 at depth 5: lateral = (106.5 - 320) / 388.191 = -0.549987, so at
+        // heading 0: pos + 5 * (lateral, -1) = (1 - 2.749935, -4) = (-1.749935, -4).
+        let frame = frame_with(w, h, &[(0, 0, 96, 5.0)]);
+        p.params.threshold = 0.25;
+        let q = p.localise(&frame, pos, 0.0, &env).unwrap();
+        assert!(near(q, -1.749935, -4.0), "{q:?}");
+        // Its similarity 0.832 is under a threshold of 0.9.
+        p.params.threshold = 0.9;
+        assert_eq!(p.localise(&frame, pos, 0.0, &env), None);
+
+        // No goal embedding (an image goal): nothing.
+        p.params.threshold = 0.25;
+        p.goal = None;
+        assert_eq!(p.localise(&frame, pos, 0.0, &env), None);
+    }
+
+    #[test]
+    fn stops_within_stop_distance_of_the_target_even_while_spinning() {
+        let env = env();
+        let mut p = open_policy(4);
+        p.spin_left = 5;
+        // The centre of cell (5, 8); the target 0.5 m ahead, within stop_distance 0.8.
+        let pos = Vec2::new(2.75, 4.25);
+        p.target = Some(Vec2::new(2.75, 3.75));
+        assert_eq!(p.choose(pos, 0.0, &env), Action::Stop);
+        assert_eq!(p.spin_left, 5);
+        // 0.9 m away it is not there yet: the spin goes on, one turn fewer to go.
+        p.target = Some(Vec2::new(2.75, 3.35));
+        assert_eq!(p.choose(pos, 0.0, &env), Action::TurnLeft);
+        assert_eq!(p.spin_left, 4);
+    }
+
+    #[test]
+    fn steers_along_free_cells_to_a_reachable_target_beyond_stop_distance() {
+        let env = env();
+        let mut p = open_policy(4);
+        // From the centre of (5, 8), (2.75, 4.25), to the centre of (5, 2), (2.75, 1.25): 3 m
+        // along -z. The path runs straight up column 5 and the lookahead, 0.5 m = 1 cell, steers
+        // to the centre of (5, 7), (2.75, 3.75): dead ahead at heading 0.
+        let pos = Vec2::new(2.75, 4.25);
+        let t = Vec2::new(2.75, 1.25);
+        p.target = Some(t);
+        assert_eq!(p.choose(pos, 0.0, &env), Action::MoveForward);
+        // Facing -x (heading π/2) the waypoint is 90° to the right; facing +x, 90° to the left.
+        assert_eq!(p.choose(pos, FRAC_PI_2, &env), Action::TurnRight);
+        assert_eq!(p.choose(pos, -FRAC_PI_2, &env), Action::TurnLeft);
+        // The target is kept.
+        assert_eq!(p.target(), Some(t));
+    }
+
+    #[test]
+    fn gives_up_an_unreachable_target_then_explores_or_stops() {
+        let env = env();
+        let mut p = open_policy(4);
+        // A wall along row z = 4, grown by ceil((0.18 + 0.05) / 0.5) = 1 cell (the plus of
+        // radius 1): rows 3 to 5 are not traversable, rows 0 to 2 cannot be reached from row 6.
+        for x in 0..N {
+            p.map[at(x, 4)] = OCCUPIED;
+        }
+        let ok = p.traversable(&env);
+        assert!(!ok[at(5, 3)] && !ok[at(5, 4)] && !ok[at(5, 5)]);
+        assert!(ok[at(5, 2)] && ok[at(5, 6)]);
+        // At the centre of (5, 6), (2.75, 3.25), with the target at the centre of (5, 1),
+        // (2.75, 0.75), 2.5 m away beyond the wall: the reachable cell nearest it is the start
+        // itself, farther than stop_distance, so the target is dropped; nothing is unknown, so
+        // there is no frontier either: STOP.
+        let pos = Vec2::new(2.75, 3.25);
+        let t = Vec2::new(2.75, 0.75);
+        p.target = Some(t);
+        assert_eq!(p.choose(pos, 0.0, &env), Action::Stop);
+        assert_eq!(p.target(), None);
+
+        // With the bottom row unknown, row 10 is a frontier cluster of 12 whose nearest cell is
+        // (5, 10), 4 steps down column 5: after dropping the target it goes exploring, towards
+        // the centre of (5, 7), (2.75, 3.75), along +z: to the left when facing -x (heading π/2).
+        for x in 0..N {
+            p.map[at(x, 11)] = UNKNOWN;
+        }
+        p.target = Some(t);
+        assert_eq!(p.choose(pos, FRAC_PI_2, &env), Action::TurnLeft);
+        assert_eq!(p.target(), None);
+        // And to the right facing +x.
+        assert_eq!(p.choose(pos, -FRAC_PI_2, &env), Action::TurnRight);
     }
 }

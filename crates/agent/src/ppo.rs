@@ -491,19 +491,23 @@ impl Ppo {
                 let new_logp = logp_all.gather(1, &a_mb.unsqueeze(1), false).squeeze_dim(1);
                 let entropy = -(logp_all.exp() * &logp_all).sum_dim_intlist(1, false, Kind::Float);
                 let old_logp_mb = fl(pick(&old_logp));
-                let log_ratio = &new_logp - &old_logp_mb;
-                let ratio = log_ratio.exp();
                 let a = fl(pick(&adv_t));
-                let a = (&a - a.mean(Kind::Float)) / (a.std(true) + 1e-8);
-                let pg1 = -&a * &ratio;
-                let pg2 = -&a * ratio.clamp(1.0 - c.clip, 1.0 + c.clip);
-                let pg_loss = pg1.maximum(&pg2).mean(Kind::Float);
                 let ret_mb = fl(pick(&ret_t));
                 let old_v_mb = fl(pick(&old_v));
-                let v_clipped = &old_v_mb + (&values - &old_v_mb).clamp(-c.clip, c.clip);
-                let vl1 = (&values - &ret_mb).square();
-                let vl2 = (&v_clipped - &ret_mb).square();
-                let v_loss = vl1.maximum(&vl2).mean(Kind::Float) * 0.5;
+                let Objective {
+                    policy: pg_loss,
+                    value: v_loss,
+                    approx_kl,
+                    clip_fraction,
+                } = objective(
+                    &new_logp,
+                    &old_logp_mb,
+                    &a,
+                    &values,
+                    &old_v_mb,
+                    &ret_mb,
+                    c.clip,
+                );
                 let ent = entropy.mean(Kind::Float);
                 let pg_loss = if self.imitation {
                     -new_logp.mean(Kind::Float)
@@ -522,20 +526,11 @@ impl Ppo {
                 }
                 let norm = self.opt.clip_grad_norm(c.max_grad_norm);
                 self.opt.step();
-                let (kl, clipped) = tch::no_grad(|| {
-                    let kl = ((&ratio - 1.0) - &log_ratio).mean(Kind::Float);
-                    let cf = (&ratio - 1.0)
-                        .abs()
-                        .gt(c.clip)
-                        .to_kind(Kind::Float)
-                        .mean(Kind::Float);
-                    (kl.double_value(&[]), cf.double_value(&[]))
-                });
                 sums[0] += pg_loss.double_value(&[]);
                 sums[1] += v_loss.double_value(&[]);
                 sums[2] += ent.double_value(&[]);
-                sums[3] += kl;
-                sums[4] += clipped;
+                sums[3] += approx_kl;
+                sums[4] += clip_fraction;
                 sums[5] += norm;
                 count += 1.0;
             }
@@ -562,6 +557,58 @@ impl Ppo {
     }
 }
 
+/// PPO's losses on a mini-batch, and how far the policy moved.
+pub struct Objective {
+    /// The clipped surrogate, to minimise: mean of max(−Â·ρ, −Â·clip(ρ, 1 ± ε)), with Â the
+    /// advantages normalised over the mini-batch and ρ the probability ratio new / old.
+    pub policy: Tensor,
+    /// Half the mean of max((V − R)², (V_clipped − R)²), V_clipped the new value kept within
+    /// ε of the old (Habitat's clipped value loss).
+    pub value: Tensor,
+    /// The KL estimate mean((ρ − 1) − log ρ) (Schulman's k3: non-negative, unbiased).
+    pub approx_kl: f64,
+    /// The share of samples whose ratio left [1 − ε, 1 + ε].
+    pub clip_fraction: f64,
+}
+
+/// PPO's objective from the log-probabilities of the actions taken (new and at collection),
+/// the advantages, the new and old values and the returns, with clip ε `clip`.
+pub fn objective(
+    new_logp: &Tensor,
+    old_logp: &Tensor,
+    advantages: &Tensor,
+    values: &Tensor,
+    old_values: &Tensor,
+    returns: &Tensor,
+    clip: f64,
+) -> Objective {
+    let log_ratio = new_logp - old_logp;
+    let ratio = log_ratio.exp();
+    let a = (advantages - advantages.mean(Kind::Float)) / (advantages.std(true) + 1e-8);
+    let pg1 = -&a * &ratio;
+    let pg2 = -&a * ratio.clamp(1.0 - clip, 1.0 + clip);
+    let policy = pg1.maximum(&pg2).mean(Kind::Float);
+    let v_clipped = old_values + (values - old_values).clamp(-clip, clip);
+    let vl1 = (values - returns).square();
+    let vl2 = (&v_clipped - returns).square();
+    let value = vl1.maximum(&vl2).mean(Kind::Float) * 0.5;
+    let (approx_kl, clip_fraction) = tch::no_grad(|| {
+        let kl = ((&ratio - 1.0) - &log_ratio).mean(Kind::Float);
+        let cf = (&ratio - 1.0)
+            .abs()
+            .gt(clip)
+            .to_kind(Kind::Float)
+            .mean(Kind::Float);
+        (kl.double_value(&[]), cf.double_value(&[]))
+    });
+    Objective {
+        policy,
+        value,
+        approx_kl,
+        clip_fraction,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -584,6 +631,95 @@ mod tests {
             assert!((got - want).abs() < 1e-6, "{got} vs {want}");
         }
         assert!((ret[0][0] - (a0 + 0.5)).abs() < 1e-6);
+    }
+
+    fn t(v: &[f32]) -> Tensor {
+        Tensor::from_slice(v)
+    }
+
+    fn scalar(t: &Tensor) -> f64 {
+        t.double_value(&[])
+    }
+
+    #[test]
+    fn objective_matches_a_hand_computation() {
+        // Four samples collected under a uniform policy over 4 actions (old p = 1/4); the new
+        // policy gives the actions taken p = 1/2, 1/4, 1/8, 3/8: ratios ρ = 2, 1, 1/2, 3/2.
+        let old = t(&[0.25f32.ln(); 4]);
+        let new = t(&[0.5f32.ln(), 0.25f32.ln(), 0.125f32.ln(), 0.375f32.ln()]);
+        // Advantages 1, −1, 1, −1: mean 0, sample std √(4/3), so Â = ±√3/2.
+        let adv = t(&[1.0, -1.0, 1.0, -1.0]);
+        // Values: new, old (at collection) and returns.
+        let v = t(&[1.0, 0.0, 2.0, 0.5]);
+        let v_old = t(&[0.5, 0.0, 1.0, 0.5]);
+        let ret = t(&[2.0, 1.0, 1.5, 0.0]);
+        let o = objective(&new, &old, &adv, &v, &v_old, &ret, 0.2);
+        // max(−Âρ, −Â·clip(ρ, 0.8, 1.2)) per sample, with h = √3/2:
+        //   ρ=2,   Â=+h: max(−2h, −1.2h) = −1.2h (clipped: no credit beyond 1 + ε)
+        //   ρ=1,   Â=−h: h
+        //   ρ=1/2, Â=+h: max(−0.5h, −0.8h) = −0.5h (unclipped: the pessimistic side)
+        //   ρ=3/2, Â=−h: max(1.5h, 1.2h) = 1.5h
+        // mean = h·(−1.2 + 1 − 0.5 + 1.5)/4 = 0.2h.
+        let h = 3f64.sqrt() / 2.0;
+        assert!(
+            (scalar(&o.policy) - 0.2 * h).abs() < 1e-6,
+            "{}",
+            scalar(&o.policy)
+        );
+        // Values kept within 0.2 of the old: 0.7, 0.0, 1.2, 0.5. Squared errors, new and
+        // clipped: (1, 1.69), (1, 1), (0.25, 0.09), (0.25, 0.25); the larger of each sums to
+        // 3.19, half the mean is 0.39875.
+        assert!(
+            (scalar(&o.value) - 0.39875).abs() < 1e-6,
+            "{}",
+            scalar(&o.value)
+        );
+        // k3: (ρ − 1) − ln ρ = 1 − ln 2, 0, ln 2 − 1/2, 1/2 − ln 3/2.
+        let ln2 = 2f64.ln();
+        let kl = ((1.0 - ln2) + (ln2 - 0.5) + (0.5 - 1.5f64.ln())) / 4.0;
+        assert!((o.approx_kl - kl).abs() < 1e-6, "{} vs {kl}", o.approx_kl);
+        // |ρ − 1| > 0.2 for ρ = 2, 1/2, 3/2.
+        assert_eq!(o.clip_fraction, 0.75);
+    }
+
+    #[test]
+    fn one_update_moves_the_policy_towards_the_advantage_and_clipping_stops_it() {
+        // A one-state policy over 4 actions, uniform at first: logits 0. Two samples, action 0
+        // with advantage +1 and action 1 with −1 (normalised: ±1/√2), collected by this policy.
+        let logits = Tensor::zeros([4], (Kind::Float, Device::Cpu)).set_requires_grad(true);
+        let acts = Tensor::from_slice(&[0i64, 1]);
+        let logp = |l: &Tensor| l.log_softmax(-1, Kind::Float).index_select(0, &acts);
+        let old = t(&[0.25f32.ln(); 2]);
+        let adv = t(&[1.0, -1.0]);
+        let zeros = t(&[0.0, 0.0]);
+        let o = objective(&logp(&logits), &old, &adv, &zeros, &zeros, &zeros, 0.2);
+        o.policy.backward();
+        // At ρ = 1, ∂ρ_a/∂logits = e_a − p, so the loss −(Â₀ρ₀ + Â₁ρ₁)/2 has the gradient
+        // −(e₀ − e₁)/(2√2) = (−0.35355, 0.35355, 0, 0).
+        let g: Vec<f32> = Vec::try_from(logits.grad()).unwrap();
+        let k = 1.0 / (2.0 * 2f32.sqrt());
+        for (got, want) in g.iter().zip([-k, k, 0.0, 0.0]) {
+            assert!((got - want).abs() < 1e-6, "{g:?}");
+        }
+        // One gradient step of size 1: logits (k, −k, 0, 0), so p₀ = e^k/(e^k + e^−k + 2)
+        // = 0.3451 (from 0.25) and p₁ = 0.1702.
+        let stepped = tch::no_grad(|| &logits - logits.grad());
+        let p: Vec<f32> = Vec::try_from(stepped.softmax(-1, Kind::Float)).unwrap();
+        assert!(
+            (p[0] - 0.34513).abs() < 1e-4 && (p[1] - 0.17018).abs() < 1e-4,
+            "{p:?}"
+        );
+        // Had action 0 already doubled its probability (collected at p = 1/8: ρ₀ = 2 > 1 + ε),
+        // its sample is clipped and gives no gradient: only sample 1's remains,
+        // −(Â₁/2)(e₁ − p) = (e₁ − p)/(2√2) = (−k/4, 3k/4, −k/4, −k/4).
+        let logits = Tensor::zeros([4], (Kind::Float, Device::Cpu)).set_requires_grad(true);
+        let old = t(&[0.125f32.ln(), 0.25f32.ln()]);
+        let o = objective(&logp(&logits), &old, &adv, &zeros, &zeros, &zeros, 0.2);
+        o.policy.backward();
+        let g: Vec<f32> = Vec::try_from(logits.grad()).unwrap();
+        for (got, want) in g.iter().zip([-k / 4.0, 3.0 * k / 4.0, -k / 4.0, -k / 4.0]) {
+            assert!((got - want).abs() < 1e-6, "{g:?}");
+        }
     }
 
     #[test]

@@ -482,6 +482,225 @@ mod tests {
         );
     }
 
+    /// The episode as `task` records it: ImageNav has no goal category and no goal room.
+    fn as_task(mut ep: EpisodeRecord, task: &str) -> EpisodeRecord {
+        ep.start.task = task.into();
+        if task == "imagenav" {
+            ep.start.goal = "image".into();
+            ep.start.goal_category = None;
+            ep.start.goal_room = None;
+        }
+        ep
+    }
+
+    /// Every mode, on hand-built episodes, under both tasks. The tasks differ in their success
+    /// radius (ImageNav 1 m from the goal, ObjectNav 0.1 m from a view point) and in ImageNav
+    /// having no category (so no wrong room, and any object counts as the confusion).
+    #[test]
+    fn every_mode_under_both_tasks_with_its_closest_distance() {
+        let stuck_steps = |n: u32| -> Vec<StepRecord> {
+            (0..n)
+                .map(|k| step(k, 1.0, 4.0, 0.0, (5..15).contains(&k)))
+                .collect()
+        };
+        let mut reached = walk(10, 1.0, 0.1, Some(2));
+        reached.push(step(10, 3.0, 0.05, 0.2, false));
+        reached.push(step(11, 3.2, 0.6, 0.2, false));
+        let shuttle: Vec<_> = (0..100)
+            .map(|k| {
+                step(
+                    k,
+                    if (k / 10) % 2 == 0 { 0.0 } else { 1.0 },
+                    4.0,
+                    0.0,
+                    false,
+                )
+            })
+            .collect();
+        // The stop at x = 2.25 with a bed 0.54 m off and a dresser 0.7 m off (footprint
+        // distances: centre distance less 0.3).
+        let mut beside_bed = episode(walk(10, 3.0, 0.1, None), "stopped_outside");
+        beside_bed.start.boxes = vec![object("bed", 2.25, 0.84), object("dresser", 2.25, 1.0)];
+        let mut wrong_room = beside_bed.clone();
+        wrong_room.start.goal_room = Some("bedroom".into());
+        wrong_room.steps.last_mut().unwrap().room = Some("hallway".into());
+        use Mode::*;
+        // (what, episode, ObjectNav's mode, ImageNav's mode, closest, confusion ObjectNav / ImageNav)
+        type Case<'a> = (
+            &'a str,
+            EpisodeRecord,
+            Mode,
+            Mode,
+            f32,
+            [Option<&'a str>; 2],
+        );
+        let cases: Vec<Case> = vec![
+            // 0.05 m at step 10: inside both areas.
+            (
+                "reached",
+                episode(reached, "stopped_outside"),
+                StopFailure,
+                StopFailure,
+                0.05,
+                [None; 2],
+            ),
+            // 2.0 − 0.15·11 = 0.35 m: inside ImageNav's 1 m, outside ObjectNav's 0.1 m.
+            (
+                "near stop",
+                episode(walk(12, 2.0, 0.15, Some(3)), "stopped_outside"),
+                StopTooFar,
+                StopFailure,
+                0.35,
+                [None; 2],
+            ),
+            // 3.0 − 0.1·9 = 2.1 m, seen from step 3.
+            (
+                "far stop",
+                episode(walk(10, 3.0, 0.1, Some(3)), "stopped_outside"),
+                StopTooFar,
+                StopTooFar,
+                2.1,
+                [None; 2],
+            ),
+            // Never seen: the nearest other object; ObjectNav leaves out the goal's category.
+            (
+                "blind stop",
+                beside_bed.clone(),
+                Misidentification,
+                Misidentification,
+                2.1,
+                [Some("dresser"), Some("bed")],
+            ),
+            // Beside a bed, in the hallway, for "bedroom bed".
+            (
+                "wrong room",
+                wrong_room,
+                WrongRoom,
+                Misidentification,
+                2.1,
+                [Some("dresser"), Some("bed")],
+            ),
+            // Ten collisions in a row (steps 5–14) at 4 m, no nearer.
+            (
+                "stuck",
+                episode(stuck_steps(30), "step_limit"),
+                Stuck,
+                Stuck,
+                4.0,
+                [None; 2],
+            ),
+            // 72 of the 100 steps (9 of each 10-step leg from step 21) revisit a place from 20+
+            // steps before: 40% is 40.
+            (
+                "shuttle",
+                episode(shuttle, "step_limit"),
+                Looping,
+                Looping,
+                4.0,
+                [None; 2],
+            ),
+            // Seen at 4 m from step 5, never nearer.
+            (
+                "stares",
+                episode(walk(40, 4.0, 0.0, Some(5)), "step_limit"),
+                RecognitionFailure,
+                RecognitionFailure,
+                4.0,
+                [None; 2],
+            ),
+            // Seen at 3.75 m, came to 4.0 − 0.05·39 = 2.05 m.
+            (
+                "no stop",
+                episode(walk(40, 4.0, 0.05, Some(5)), "step_limit"),
+                NoStop,
+                NoStop,
+                2.05,
+                [None; 2],
+            ),
+            // Came to 4.0 − 0.08·39 = 0.88 m without stopping: inside ImageNav's area only.
+            (
+                "passed by",
+                episode(walk(40, 4.0, 0.08, Some(5)), "step_limit"),
+                NoStop,
+                StopFailure,
+                0.88,
+                [None; 2],
+            ),
+            (
+                "wanders",
+                episode(walk(40, 6.0, 0.0, None), "step_limit"),
+                Exploration,
+                Exploration,
+                6.0,
+                [None; 2],
+            ),
+        ];
+        let mut seen = std::collections::BTreeSet::new();
+        for (what, ep, obj_mode, img_mode, closest, confusion) in cases {
+            for (task, want, conf) in [
+                ("objectnav", obj_mode, confusion[0]),
+                ("imagenav", img_mode, confusion[1]),
+            ] {
+                let f = classify(&as_task(ep.clone(), task)).unwrap();
+                assert_eq!(f.mode, want, "{what} under {task}");
+                assert!(
+                    (f.closest - closest).abs() < 1e-4,
+                    "{what}: closest {}",
+                    f.closest
+                );
+                assert_eq!(f.confusion.as_deref(), conf, "{what} under {task}");
+                assert!(f.flags.is_empty(), "{what} under {task}: {:?}", f.flags);
+                let category = if task == "imagenav" {
+                    "imagenav"
+                } else {
+                    "bed"
+                };
+                assert_eq!(f.category, category);
+                seen.insert(f.mode);
+            }
+        }
+        assert_eq!(seen.len(), 9, "every mode: {seen:?}");
+    }
+
+    #[test]
+    fn the_table_counts_shares_and_orders_by_closest() {
+        let mut blind = episode(walk(10, 3.0, 0.1, None), "stopped_outside");
+        blind.start.boxes = vec![object("dresser", 2.25, 1.0)];
+        let mut far = episode(walk(10, 3.0, 0.1, Some(3)), "stopped_outside");
+        far.start.episode_id = "7".into();
+        let mut near = episode(walk(12, 2.0, 0.15, Some(3)), "stopped_outside");
+        near.start.episode_id = "8".into();
+        near.start.goal_category = Some("sofa".into());
+        let wander = episode(walk(40, 6.0, 0.0, None), "step_limit");
+        let failures: Vec<Failure> = [blind, far, near, wander]
+            .iter()
+            .map(|e| classify(e).unwrap())
+            .collect();
+        // 4 of 10 failed: 2 stopped too far (one bed at 2.10 m, one sofa at 0.35 m: 50%), one
+        // misidentification (25%) and one exploration (25%).
+        let want = "\
+4 failed of 10 episodes
+mode                        n   share  by category
+stop_too_far                2   50.0%  bed 1, sofa 1
+misidentification           1   25.0%  bed 1
+exploration                 1   25.0%  bed 1
+
+misidentification confusions (goal → object stopped at):
+  bed → dresser: 1
+
+stop_too_far (closest first):
+  s ep 8 (sofa): closest 0.35 m
+  s ep 7 (bed): closest 2.10 m
+
+misidentification (closest first):
+  s ep e (bed): closest 2.10 m
+
+exploration (closest first):
+  s ep e (bed): closest 6.00 m
+";
+        assert_eq!(table(&failures, 10), want);
+    }
+
     fn object(label: &str, x: f32, z: f32) -> zson_record::schema::SceneBox {
         zson_record::schema::SceneBox {
             label: label.into(),

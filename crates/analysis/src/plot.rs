@@ -508,6 +508,190 @@ mod tests {
         })
     }
 
+    /// The chart's values as `scripts/read_plot.py` reads them back out of the SVG (Python's
+    /// XML parser and the axes' tick labels: nothing of this module).
+    fn read_back(svg: &Path) -> serde_json::Value {
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scripts/read_plot.py");
+        let o = std::process::Command::new("python3")
+            .arg(script)
+            .arg(svg)
+            .output()
+            .expect("python3 runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    }
+
+    /// (group, bottom, top) of the bars filled with `fill`, in drawing order.
+    fn bars_of(v: &serde_json::Value, fill: &str) -> Vec<(String, f64, f64)> {
+        v["bars"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|b| b["fill"] == fill)
+            .map(|b| {
+                (
+                    b["group"].as_str().unwrap_or("").to_string(),
+                    b["bottom"].as_f64().unwrap(),
+                    b["top"].as_f64().unwrap(),
+                )
+            })
+            .collect()
+    }
+
+    /// One pixel of a 600-pixel-high chart is under 0.005 of a unit axis.
+    fn near(got: f64, want: f64, unit: f64) -> bool {
+        (got - want).abs() <= 0.005 * unit
+    }
+
+    #[test]
+    fn the_values_drawn_read_back_from_the_svg() {
+        let dir = tempfile::tempdir().unwrap();
+        // Bars: run a 0.5 for bed and nothing for chair; run b 0.2 and 0.7.
+        let b = Bars {
+            title: "SR".into(),
+            x_label: "goal category".into(),
+            y_label: "success rate".into(),
+            groups: vec!["bed".into(), "chair".into()],
+            series: vec![
+                ("run a".into(), vec![est(0.5), None]),
+                ("run b".into(), vec![est(0.2), est(0.7)]),
+            ],
+            y_max: Some(1.0),
+        };
+        bars(&dir.path().join("sr"), &b).unwrap();
+        let v = read_back(&dir.path().join("sr.svg"));
+        let a = bars_of(&v, "#1F77B4");
+        assert_eq!(a.len(), 1, "{a:?}");
+        assert!(
+            a[0].0 == "bed" && near(a[0].1, 0.0, 1.0) && near(a[0].2, 0.5, 1.0),
+            "{a:?}"
+        );
+        let r = bars_of(&v, "#FF7F0E");
+        assert_eq!(r.len(), 2, "{r:?}");
+        assert!(r[0].0 == "bed" && near(r[0].2, 0.2, 1.0), "{r:?}");
+        assert!(r[1].0 == "chair" && near(r[1].2, 0.7, 1.0), "{r:?}");
+
+        // Stacked: exploration 2 and 1, stuck 1 and 3 on top of it.
+        stacked(
+            &dir.path().join("modes"),
+            &Stacked {
+                title: "modes".into(),
+                x_label: "category".into(),
+                y_label: "failed episodes".into(),
+                groups: vec!["bed".into(), "chair".into()],
+                layers: vec![
+                    ("exploration".into(), vec![2.0, 1.0]),
+                    ("stuck".into(), vec![1.0, 3.0]),
+                ],
+            },
+        )
+        .unwrap();
+        let v = read_back(&dir.path().join("modes.svg"));
+        // The axis runs to 4 × 1.1.
+        let unit = 4.4;
+        let e = bars_of(&v, "#1F77B4");
+        let s = bars_of(&v, "#FF7F0E");
+        assert_eq!((e.len(), s.len()), (2, 2), "{e:?} {s:?}");
+        for ((g, lo, hi), (wg, wlo, whi)) in e.iter().chain(&s).zip([
+            ("bed", 0.0, 2.0),
+            ("chair", 0.0, 1.0),
+            ("bed", 2.0, 3.0),
+            ("chair", 1.0, 4.0),
+        ]) {
+            assert!(
+                g == wg && near(*lo, wlo, unit) && near(*hi, whi, unit),
+                "{e:?} {s:?}"
+            );
+        }
+
+        // A histogram of six lengths in 25-step bins: 1 in [0, 25), 2 in [25, 50), 3 in the last.
+        histogram(
+            &dir.path().join("len"),
+            &Histogram {
+                title: "episode length".into(),
+                x_label: "steps".into(),
+                bin: 25.0,
+                x_max: 500.0,
+                series: vec![("r".into(), vec![10.0, 30.0, 40.0, 499.0, 499.0, 499.0])],
+            },
+        )
+        .unwrap();
+        let v = read_back(&dir.path().join("len.svg"));
+        let drawn: Vec<(f64, f64)> = v["bars"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|b| b["fill"] == "#1F77B4" && b["top"].as_f64().unwrap() > 0.05)
+            .map(|b| (b["x0"].as_f64().unwrap(), b["top"].as_f64().unwrap()))
+            .collect();
+        assert_eq!(drawn.len(), 3, "{drawn:?}");
+        // x within a pixel of 500 steps over ~850 pixels; counts on a 3.3-high axis.
+        for ((x, n), (wx, wn)) in drawn.iter().zip([(0.0, 1.0), (25.0, 2.0), (475.0, 3.0)]) {
+            assert!((x - wx).abs() < 1.5 && near(*n, wn, 3.3), "{drawn:?}");
+        }
+
+        // A heatmap: its cells say their values, the highest darkest.
+        heatmap(
+            &dir.path().join("heat"),
+            &Heatmap {
+                title: "text × image".into(),
+                rows: vec!["a".into(), "b".into()],
+                columns: vec!["a".into(), "b".into()],
+                values: vec![vec![0.3, 0.1], vec![0.05, 0.28]],
+                y_label: "text".into(),
+                x_label: "images".into(),
+            },
+        )
+        .unwrap();
+        let v = read_back(&dir.path().join("heat.svg"));
+        let texts: Vec<&str> = v["texts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|t| t.as_str())
+            .collect();
+        for t in [
+            "0.30",
+            "0.10",
+            "0.05",
+            "0.28",
+            "cosine from 0.05 (white) to 0.30 (dark blue)",
+        ] {
+            assert!(texts.contains(&t), "{t} not in {texts:?}");
+        }
+        let fills: Vec<&str> = v["bars"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|b| b["fill"].as_str())
+            .collect();
+        // Cells row by row from the top: 0.3 darkest (#08306B), 0.05 white (#F7FBFF).
+        assert_eq!(fills.len(), 4, "{fills:?}");
+        assert_eq!((fills[0], fills[2]), ("#08306B", "#F7FBFF"), "{fills:?}");
+
+        // Lines: the points drawn, in axis units.
+        lines(
+            &dir.path().join("curve"),
+            &Lines {
+                title: "success while training".into(),
+                x_label: "environment steps".into(),
+                y_label: "success".into(),
+                series: vec![(
+                    "stage a".into(),
+                    vec![(0.0, 0.1), (1024.0, 0.4), (2048.0, 0.3)],
+                )],
+            },
+        )
+        .unwrap();
+        let v = read_back(&dir.path().join("curve.svg"));
+        let pts = v["lines"][0]["points"].as_array().unwrap();
+        assert_eq!(pts.len(), 3, "{v}");
+        for (p, (x, y)) in pts.iter().zip([(0.0, 0.1), (1024.0, 0.4), (2048.0, 0.3)]) {
+            let (gx, gy) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+            assert!((gx - x).abs() < 5.0 && (gy - y).abs() < 0.003, "{pts:?}");
+        }
+    }
+
     #[test]
     fn every_chart_writes_a_png_and_an_svg_with_its_labels() {
         let dir = tempfile::tempdir().unwrap();

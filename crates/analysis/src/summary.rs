@@ -20,7 +20,8 @@ pub const METRICS: [&str; 6] = [
 
 /// What a summary can be grouped by: columns, and `difficulty` (geodesic start distance in the
 /// design note's ImageNav bins).
-pub const GROUPS: [&str; 7] = [
+pub const GROUPS: [&str; 8] = [
+    "task",
     "goal_category",
     "scene_id",
     "config",
@@ -248,6 +249,83 @@ mod tests {
             "geodesic_distance" => [2.0f32, 6.0, 4.0, 2.5],
         )
         .unwrap()
+    }
+
+    /// Four ObjectNav episodes (one success) and four ImageNav ones (three).
+    fn two_tasks() -> DataFrame {
+        df!(
+            "task" => ["objectnav", "objectnav", "objectnav", "objectnav",
+                       "imagenav", "imagenav", "imagenav", "imagenav"],
+            "success" => [0.0f32, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, 1.0],
+            "spl" => [0.0f32, 0.0, 0.0, 0.6, 0.9, 0.5, 0.0, 0.7],
+            "soft_spl" => [0.1f32, 0.2, 0.3, 0.6, 0.9, 0.5, 0.4, 0.7],
+            "distance_to_goal" => [2.0f32, f32::INFINITY, 1.0, 0.05, 0.5, 0.25, 3.0, 0.75],
+            "num_steps" => [500u32, 500, 120, 80, 40, 60, 500, 30],
+            "collisions.count" => [4u32, 0, 2, 0, 0, 1, 7, 0],
+            "geodesic_distance" => [6.0f32, 7.0, 4.0, 2.0, 2.0, 3.5, 5.5, 1.5],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn intervals_worked_out_from_the_binomial() {
+        let s = summarize(&two_tasks(), Some("task"), 0).unwrap();
+        let (obj, img) = (&s.groups["objectnav"].0, &s.groups["imagenav"].0);
+        // A resample of ObjectNav's four successes (0, 0, 0, 1) holds k ~ Binomial(4, 1/4)
+        // successes: P(k = 0) = 0.32, P(k ≤ 2) = 0.949, P(k ≤ 3) = 0.996. The 2.5th percentile
+        // of the resample means is 0 and the 97.5th is 3/4 (the 1950th of 2000 sorted means
+        // lies 5 standard deviations past the expected 1898 means with k ≤ 2).
+        let sr = obj["success"];
+        assert_eq!((sr.mean, sr.lo, sr.hi, sr.n), (0.25, 0.0, 0.75, 4));
+        // ImageNav's (1, 1, 0, 1) mirrors it: [1/4, 1].
+        let sr = img["success"];
+        assert_eq!((sr.mean, sr.lo, sr.hi, sr.n), (0.75, 0.25, 1.0, 4));
+        // SPL (0, 0, 0, 0.6) is 0.6 times the successes: mean 0.15 in [0, 0.45].
+        let spl = obj["spl"];
+        assert!((spl.mean - 0.15).abs() < 1e-6 && spl.lo == 0.0, "{spl:?}");
+        assert!((spl.hi - 0.45).abs() < 1e-6, "{spl:?}");
+        // Means by hand: ImageNav SPL (0.9 + 0.5 + 0 + 0.7)/4, SoftSPL (0.9 + 0.5 + 0.4 + 0.7)/4.
+        assert!((img["spl"].mean - 0.525).abs() < 1e-6);
+        assert!((img["soft_spl"].mean - 0.625).abs() < 1e-6);
+        // The unreachable distance is left out: (2 + 1 + 0.05)/3.
+        let d = obj["distance_to_goal"];
+        assert_eq!(d.n, 3);
+        assert!((d.mean - 3.05 / 3.0).abs() < 1e-6, "{d:?}");
+        assert_eq!(obj["num_steps"].mean, 300.0);
+        assert_eq!(img["collisions.count"].mean, 2.0);
+        assert_eq!(s.overall.0["success"].mean, 0.5);
+        assert_eq!(s.overall.0["success"].n, 8);
+        // As the table shows them: SR in percent, the rest to three places.
+        let md = s.render(Format::Markdown);
+        assert!(
+            md.contains("| objectnav | 4 | 25.0 [0.0, 75.0] | 0.150 [0.000, 0.450] |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| imagenav | 4 | 75.0 [25.0, 100.0] | 0.525 ["),
+            "{md}"
+        );
+        // Rows in sorted order, overall last.
+        let rows: Vec<&str> = md
+            .lines()
+            .skip(2)
+            .map(|l| l.split(" | ").next().unwrap())
+            .collect();
+        assert_eq!(rows, ["| imagenav", "| objectnav", "| overall"]);
+        // The difficulty bins: start distances 6, 7, 4, 2 | 2, 3.5, 5.5, 1.5.
+        let d = summarize(&two_tasks(), Some("difficulty"), 0).unwrap();
+        let n = |g: &str| d.groups[g].0["success"].n;
+        assert_eq!(
+            (
+                n("1 easy (<3 m)"),
+                n("2 medium (3-5 m)"),
+                n("3 hard (>=5 m)")
+            ),
+            (3, 2, 3)
+        );
+        // Easy: ObjectNav's success at 2 m and ImageNav's at 2 and 1.5 m.
+        assert_eq!(d.groups["1 easy (<3 m)"].0["success"].mean, 1.0);
+        assert_eq!(d.groups["3 hard (>=5 m)"].0["success"].mean, 0.0);
     }
 
     #[test]

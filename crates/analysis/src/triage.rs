@@ -272,6 +272,98 @@ pub fn write_report(
 mod tests {
     use super::*;
 
+    /// The fixture's episode `n` of `steps` steps (0.25 m nearer the goal a step from 3.5 m,
+    /// the goal seen from step 1), failed with `outcome`, under `task`.
+    fn failed(n: u32, steps: u32, outcome: &str, task: &str, soft_spl: f32) -> EpisodeRecord {
+        let mut ep = zson_record::fixture::episode("synth/val/0", n, steps);
+        ep.start.task = task.into();
+        if task == "imagenav" {
+            ep.start.goal = "image".into();
+            ep.start.goal_category = None;
+        }
+        ep.outcome.success = 0.0;
+        ep.outcome.spl = 0.0;
+        ep.outcome.soft_spl = soft_spl;
+        ep.outcome.outcome = outcome.into();
+        ep.outcome.distance_to_goal = 3.5 - 0.25 * steps as f32;
+        ep.outcome.num_steps = steps;
+        ep.outcome.collisions = 1;
+        ep
+    }
+
+    #[test]
+    fn the_report_lists_each_episode_under_its_mode_with_its_numbers() {
+        let eps = [
+            // Came to 1.5 m, never stopped: no_stop.
+            failed(1, 8, "step_limit", "objectnav", 0.5714),
+            // Stopped at 2.5 m after seeing the sofa: stop_too_far.
+            failed(2, 4, "stopped_outside", "objectnav", 0.2857),
+            // ImageNav, came to 0.5 m (inside its 1 m) and ran out of steps: stop_failure.
+            failed(3, 12, "step_limit", "imagenav", 0.8571),
+            // Stopped at 1.0 m: stop_too_far, nearer than episode 2, so listed first.
+            failed(4, 10, "stopped_outside", "objectnav", 0.7143),
+        ];
+        let entries: Vec<Entry> = eps
+            .iter()
+            .map(|ep| {
+                let f = crate::failures::classify(ep).unwrap();
+                entry(ep, f, format!("rerun ep{}.rrd", ep.start.episode_id))
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let [md, _] = write_report(dir.path(), &entries, 9).unwrap();
+        let md = std::fs::read_to_string(md).unwrap();
+        assert!(md.contains("4 of 9 episodes failed."), "{md}");
+        // The mode table, in the taxonomy's order.
+        assert!(
+            md.contains(
+                "| [stop_failure](#stop_failure) | 1 |\n\
+                 | [stop_too_far](#stop_too_far) | 2 |\n\
+                 | [no_stop](#no_stop) | 1 |\n"
+            ),
+            "{md}"
+        );
+        let at = |t: &str| md.find(t).unwrap_or_else(|| panic!("no {t:?} in\n{md}"));
+        // Each episode under its mode, with its numbers.
+        let facts = [
+            (
+                "### synth/val/0 · episode 3 · image",
+                "closest 0.50 m · SPL 0.000 · SoftSPL 0.857 · distance_to_goal 0.50 m · 12 steps \
+                 · 1 collisions · start 3.50 m",
+            ),
+            (
+                "### synth/val/0 · episode 4 · sofa",
+                "closest 1.00 m · SPL 0.000 · SoftSPL 0.714 · distance_to_goal 1.00 m · 10 steps \
+                 · 1 collisions · start 3.50 m",
+            ),
+            (
+                "### synth/val/0 · episode 2 · sofa",
+                "closest 2.50 m · SPL 0.000 · SoftSPL 0.286 · distance_to_goal 2.50 m · 4 steps \
+                 · 1 collisions · start 3.50 m",
+            ),
+            (
+                "### synth/val/0 · episode 1 · sofa",
+                "closest 1.50 m · SPL 0.000 · SoftSPL 0.571 · distance_to_goal 1.50 m · 8 steps \
+                 · 1 collisions · start 3.50 m",
+            ),
+        ];
+        for (head, line) in facts {
+            assert!(md.contains(&format!("{head}\n\n{line}\n")), "{head}: {md}");
+        }
+        // Sections in the taxonomy's order, episodes closest first within one.
+        let order = [
+            at("## stop_failure"),
+            at("episode 3 ·"),
+            at("## stop_too_far"),
+            at("episode 4 ·"),
+            at("episode 2 ·"),
+            at("## no_stop"),
+            at("episode 1 ·"),
+        ];
+        assert!(order.windows(2).all(|w| w[0] < w[1]), "{order:?}\n{md}");
+        assert!(md.contains("```\nrerun ep4.rrd\n```"));
+    }
+
     #[test]
     fn the_map_shows_the_trajectory_and_the_report_has_every_part() {
         let mut ep = zson_record::fixture::episode("synth/val/0", 3, 8);

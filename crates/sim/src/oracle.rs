@@ -215,10 +215,13 @@ mod tests {
     use crate::config::AgentConfig;
     use crate::episodes::{imagenav_episodes, objectnav_episodes};
     use crate::generator::{SceneGenerator, Split};
-    use crate::geom::Vec2;
+    use crate::geom::{Rect, Vec2};
     use crate::geometry::SceneGeometry;
-    use crate::motion::Collider;
-    use crate::nav::NavGrid;
+    use crate::motion::{Action, AgentState, Collider};
+    use crate::nav::{DistanceField, NAV_RES, NavGrid};
+    use crate::scene::tests::two_rooms;
+
+    use super::Planner;
 
     /// The navigable area and the geodesic fields are built for the body that collides: every
     /// free cell of the main area is a place that body can stand, at both configurations.
@@ -266,6 +269,185 @@ mod tests {
                 cfg.name,
                 bad.len(),
                 &bad[..bad.len().min(5)]
+            );
+        }
+    }
+
+    /// The plan is judged by lengths computed by hand, not by the field it follows. In
+    /// `two_rooms` (rooms x 0–4 and 4–8, z 0–3; the wall between them is centred on x = 4, 0.1
+    /// thick, so x 3.95–4.05, with a 0.9 m door centred at z = 1.5: opening z 1.05–1.95; below it
+    /// the wall runs from z = −0.05, through the outer wall, so there is no way round below), the
+    /// start S = (1.0, 0.5) and goal G = (7.0, 0.5) cannot see each other. For a disc of radius r
+    /// the free space is everything at least r from the walls; the lower jamb's top corners
+    /// C1 = (3.95, 1.05) and C2 = (4.05, 1.05) are rounded to quarter circles of radius r, so the
+    /// shortest path is: the tangent from S to the circle about C1, the arc over it, the straight
+    /// 0.1 m across the jamb's top at z = 1.05 + r, the arc about C2, the tangent down to G.
+    /// With d = |C1 − S| = √(2.95² + 0.55²) = 3.000833, α = atan2(0.55, 2.95) = 0.184324 (the
+    /// corner's elevation seen from S) and β = asin(r / d) (the tangent's extra rise), the tangent
+    /// leaves S at elevation α + β, is √(d² − r²) long and meets the circle where its normal is
+    /// (−sin(α+β), cos(α+β)), on the corner's upper-left quarter as 0 < α+β < 90°; the arc turns
+    /// that heading back to level, α + β radians. G is S mirrored in x = 4, so
+    ///   L = 2·√(d² − r²) + 2·r·(α + β) + 0.1:
+    ///   A (r = 0.10): β = 0.033330, L = 2·2.999167 + 0.2·0.217654 + 0.1 = 6.141864;
+    ///   B (r = 0.18): β = 0.060019, L = 2·2.995430 + 0.36·0.244344 + 0.1 = 6.178823
+    /// (the test computes both sides with the general formula, not assuming the symmetry). The
+    /// corners are where it bends only if the door is wide enough for the disc (0.9 − 2r > 0) and
+    /// the path over the lower jamb, at z = 1.05 + r, stays r clear of the upper one's corners at
+    /// z = 1.95 (1.05 + r < 1.95 − r); S and G are ≥ 0.45 m from every wall, more than r.
+    #[test]
+    fn the_plan_walks_the_hand_computed_shortest_path_round_a_door() {
+        let scene = two_rooms();
+        let t = scene.wall_thickness;
+        let door = scene.doors[0].clone();
+        assert_eq!((door.center, door.width, t), ([4.0, 1.5], 0.9, 0.1));
+        let (lo, hi) = (
+            door.center[1] - door.width * 0.5,
+            door.center[1] + door.width * 0.5,
+        );
+        let c1 = Vec2::new(door.center[0] - t * 0.5, lo);
+        let c2 = Vec2::new(door.center[0] + t * 0.5, lo);
+        // The wall pieces either side of the opening, as wall_boxes makes them.
+        let jambs = [
+            Rect::new(Vec2::new(c1.x, -0.05), Vec2::new(c2.x, lo)),
+            Rect::new(Vec2::new(c1.x, hi), Vec2::new(c2.x, 3.05)),
+        ];
+        let geo = SceneGeometry::new(scene).unwrap();
+        let (start, goal) = (Vec2::new(1.0, 0.5), Vec2::new(7.0, 0.5));
+        let success_distance = 0.2;
+        for cfg in [AgentConfig::A, AgentConfig::B] {
+            let r = cfg.radius;
+            assert!(door.width - 2.0 * r > 0.0 && lo + r < hi - r);
+            let tangent = |p: Vec2, c: Vec2| ((p - c).length_squared() - r * r).sqrt();
+            // The tangent's elevation, which the arc about the corner turns back to level.
+            let turned = |p: Vec2, c: Vec2| {
+                let d = c - p;
+                let a = d.y.atan2(d.x.abs()) + (r / d.length()).asin();
+                assert!(a > 0.0 && a < std::f32::consts::FRAC_PI_2);
+                a
+            };
+            let shortest = tangent(start, c1)
+                + tangent(goal, c2)
+                + r * (turned(start, c1) + turned(goal, c2))
+                + (c2.x - c1.x);
+            let by_hand = if r < 0.15 { 6.141864 } else { 6.178823 };
+            assert!(
+                (shortest - by_hand).abs() < 1e-4,
+                "configuration {}: formula {shortest} vs the hand value {by_hand}",
+                cfg.name
+            );
+
+            // The oracle's planner, built as Env builds it.
+            let nav = NavGrid::new(&geo, cfg.radius, cfg.height);
+            let collider = Collider::new(&geo, cfg.radius, cfg.height);
+            let field = DistanceField::new(&nav, &[goal]);
+            // The field itself against the hand computation, to a cell.
+            let from_field = field.distance(&nav, start);
+            assert!(
+                (from_field - shortest).abs() <= NAV_RES,
+                "configuration {}: field {from_field} vs exact {shortest}",
+                cfg.name
+            );
+            let planner = Planner {
+                collider: &collider,
+                nav: &nav,
+                field: &field,
+                step: cfg.forward_step,
+                turn: cfg.turn_deg.to_radians(),
+                sliding: cfg.allow_sliding,
+                success_distance,
+                heading: None,
+            };
+            // Heading −90° faces +x (heading_forward(θ) = (−sin θ, −cos θ)).
+            let s0 = AgentState {
+                position: start,
+                heading: -std::f32::consts::FRAC_PI_2,
+            };
+            let plan = planner
+                .plan(s0)
+                .unwrap_or_else(|| panic!("configuration {}: no plan", cfg.name));
+            assert_eq!(plan.last().map(|(_, a)| *a), Some(Action::Stop));
+            assert!(
+                plan[..plan.len() - 1]
+                    .iter()
+                    .all(|(_, a)| *a != Action::Stop)
+            );
+
+            // Replay the actions through the collider, keeping our own account of the walk.
+            let mut state = s0;
+            let mut walked = 0.0f32;
+            let mut crossings = 0;
+            for (planned, action) in &plan {
+                assert_eq!(*planned, state, "configuration {}: off the plan", cfg.name);
+                let moved = collider.apply(
+                    state,
+                    *action,
+                    cfg.forward_step,
+                    cfg.turn_deg.to_radians(),
+                    cfg.allow_sliding,
+                );
+                assert!(
+                    !moved.collided,
+                    "configuration {}: {action} at {state:?} collides",
+                    cfg.name
+                );
+                let (a, b) = (state.position, moved.state.position);
+                walked += (b - a).length();
+                // Where a straight move crosses the wall's centre line x = 4, the disc's centre
+                // must be in the opening, r clear of both jambs.
+                if (a.x - door.center[0]) * (b.x - door.center[0]) <= 0.0 && a.x != b.x {
+                    let z = a.y + (door.center[0] - a.x) / (b.x - a.x) * (b.y - a.y);
+                    assert!(
+                        z >= lo + r - 1e-3 && z <= hi - r + 1e-3,
+                        "configuration {}: crosses the wall at z = {z}",
+                        cfg.name
+                    );
+                    crossings += 1;
+                }
+                for j in &jambs {
+                    assert!(
+                        j.distance(b) >= r - 1e-4,
+                        "configuration {}: {b:?} in a jamb",
+                        cfg.name
+                    );
+                }
+                state = moved.state;
+            }
+            assert!(
+                crossings >= 1,
+                "configuration {}: never went through the door",
+                cfg.name
+            );
+            // Success judged by Euclidean distance, not by the field.
+            let miss = (state.position - goal).length();
+            assert!(
+                miss <= success_distance + 1e-3,
+                "configuration {}: stops {miss} m from the goal",
+                cfg.name
+            );
+            // Lower bound: the walk is a path the disc can take from S to the final point F, and
+            // F sees G (within 0.2 m of G, ≥ 0.25 m from any wall), so walked + |F − G| ≥ L.
+            assert!(
+                walked >= shortest - success_distance - 1e-3,
+                "configuration {}: walked {walked} < {shortest} − {success_distance}",
+                cfg.name
+            );
+            // Upper bound, from the action space: with headings 30° apart any straight segment
+            // can be walked as steps along the two headings either side of it (the nearer a ≤ 15°
+            // from it), for (sin a + sin(30° − a)) / sin 30° ≤ 1 / cos 15° = 1.0353 of its
+            // length (the worst case a = 15°); the arcs too, kept a hair further out; rounding
+            // the step counts to whole steps costs about one step more. This is what an optimal
+            // plan meets. The planner is weighted A* (HEURISTIC_WEIGHT), which formally promises
+            // only a cost within 1.1 of the optimal plan's, so this bound is tighter than its
+            // worst case; but on this walk (a 6.14–6.18 m path; a model of the search walks 25
+            // steps, 6.25 m, against a bound of 6.61–6.65 m) a plan past it spends more than a
+            // step beyond what the action space forces, which is worth knowing about.
+            let detour = 1.0 / (cfg.turn_deg * 0.5).to_radians().cos();
+            let upper = detour * shortest + cfg.forward_step;
+            assert!(
+                walked <= upper,
+                "configuration {}: walked {walked} > {detour} × {shortest} + {} = {upper}",
+                cfg.name,
+                cfg.forward_step
             );
         }
     }
