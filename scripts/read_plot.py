@@ -94,12 +94,21 @@ def main(argv: list[str]) -> int:
     ]
     below = [t for t in texts if t["anchor"] == "middle" and t["y"] > height * 0.6]
     x_ticks = [{"value": float(t["text"]), "x": t["x"]} for t in below if NUMBER.match(t["text"])]
+    # Category labels share one row under the axis (or are rotated); the axis description sits
+    # alone below them.
+    under = [
+        t
+        for t in texts
+        if (t["anchor"] == "middle" or t["rotated"]) and t["y"] > height * 0.6 and t["text"]
+    ]
+    rows: dict[float, int] = {}
+    for t in under:
+        rows[t["y"]] = rows.get(t["y"], 0) + 1
+    desc_y = max(rows) if len(rows) > 1 else None
     x_labels = [
         {"text": t["text"], "x": t["x"]}
-        for t in texts
-        if (t["anchor"] == "middle" and t["y"] > height * 0.6 or t["rotated"] and t["y"] > height * 0.6)
-        and t["text"]
-        and not NUMBER.match(t["text"])
+        for t in under
+        if not NUMBER.match(t["text"]) and (t["y"] != desc_y or t["rotated"])
     ]
     fy = fit([(t["y"], t["value"]) for t in y_ticks])
     fx = fit([(t["x"], t["value"]) for t in x_ticks]) if len(x_ticks) >= 2 else None

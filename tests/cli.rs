@@ -43,6 +43,17 @@ fn verify_rrd(path: &Path) {
     );
 }
 
+/// A chart's values as scripts/read_plot.py reads them back out of its SVG.
+fn read_plot(svg: &Path) -> serde_json::Value {
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().expect("python");
+    cmd.arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_plot.py"))
+        .arg(svg);
+    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+    assert!(ok, "read_plot.py {}: {err}", svg.display());
+    serde_json::from_str(&out).unwrap()
+}
+
 #[test]
 fn oracle_objectnav_run_records_and_succeeds() {
     let dir = tempfile::tempdir().unwrap();
@@ -122,6 +133,7 @@ fn oracle_objectnav_run_records_and_succeeds() {
 fn random_agent_at_configuration_a_imagenav() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("a.rrd");
+    let mcap = dir.path().join("a.mcap");
     let o = run(
         EVAL,
         &[
@@ -137,6 +149,8 @@ fn random_agent_at_configuration_a_imagenav() {
             "40",
             "--record",
             rrd.to_str().unwrap(),
+            "--mcap",
+            mcap.to_str().unwrap(),
             "--out",
             dir.path().to_str().unwrap(),
         ],
@@ -166,6 +180,47 @@ fn random_agent_at_configuration_a_imagenav() {
     assert!(
         (summary["overall"]["success"].as_f64().unwrap() - sr).abs() < 1e-9,
         "{summary}"
+    );
+    // Its charts: ImageNav's episodes (no goal category) are drawn under their task, at the
+    // table's success rate, and every failure is in the failure-mode chart.
+    let plots = dir.path().join("plots");
+    let o = run(
+        env!("CARGO_BIN_EXE_zson-analyze"),
+        &[
+            "plot",
+            dir.path().join("episodes.parquet").to_str().unwrap(),
+            mcap.to_str().unwrap(),
+            "--out",
+            plots.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let v = read_plot(&plots.join("sr_by_category.svg"));
+    // The table and the MCAP are two runs of the same episodes: the first run's bars.
+    let bars: Vec<(&str, f64)> = v["bars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|b| b["fill"] == "#1F77B4")
+        .map(|b| (b["group"].as_str().unwrap(), b["top"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(bars.len(), 1, "{bars:?}");
+    assert_eq!(bars[0].0, "imagenav");
+    assert!((bars[0].1 - sr).abs() < 0.005, "{bars:?} vs {sr}");
+    let v = read_plot(&plots.join("failure_modes.svg"));
+    let failed: f64 = v["bars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| {
+            assert_eq!(b["group"], "imagenav");
+            b["top"].as_f64().unwrap() - b["bottom"].as_f64().unwrap()
+        })
+        .sum();
+    assert_eq!(
+        failed.round(),
+        2.0 - sr * 2.0,
+        "one layer part per failed episode"
     );
 }
 
@@ -642,15 +697,7 @@ fn analyze_summarises_an_eval_run_with_intervals() {
     }
     // What the charts draw, read back out of the SVGs (scripts/read_plot.py), against the
     // episode table: each category's success rate, the episode count, the failures.
-    let read_plot = |chart: &str| -> serde_json::Value {
-        let env = PythonEnv::locate();
-        let mut cmd = env.python().expect("python");
-        cmd.arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_plot.py"))
-            .arg(plots.join(format!("{chart}.svg")));
-        let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
-        assert!(ok, "read_plot.py {chart}: {err}");
-        serde_json::from_str(&out).unwrap()
-    };
+    let read_plot = |chart: &str| read_plot(&plots.join(format!("{chart}.svg")));
     let mut by_cat: std::collections::BTreeMap<String, (f64, f64)> = Default::default();
     for r in &rb {
         let e = by_cat.entry(r.goal_category.clone().unwrap()).or_default();

@@ -118,6 +118,36 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
     let ticks: Vec<f64> = texts.iter().filter_map(|t| t.parse().ok()).collect();
     assert!(ticks.iter().any(|&t| t > 1024.0), "x ticks {ticks:?}");
     assert!(plots.join("curves_policy_loss.png").is_file());
+    // The success curve's points, read back out of the SVG (scripts/read_plot.py), are the CSV's
+    // (env_steps, success) rows: run a's, then run b's 1024 steps later.
+    let mut cmd = env.python().expect("python");
+    cmd.arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_plot.py"))
+        .arg(plots.join("curves_success.svg"));
+    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+    assert!(ok, "read_plot.py: {err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let lines = v["lines"].as_array().unwrap();
+    assert_eq!(lines.len(), 2, "one line a stage: {v}");
+    let (lo, hi) = rows
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| {
+            (a.min(r[3]), b.max(r[3]))
+        });
+    // A pixel is under 1/400 of either axis.
+    let (dx, dy) = (2048.0 / 400.0, (hi - lo).max(1e-3) / 400.0 + 1e-9);
+    for (stage, shift) in [(0, 0.0), (1, 1024.0)] {
+        let pts = lines[stage]["points"].as_array().unwrap();
+        assert_eq!(pts.len(), rows.len(), "stage {stage}: {pts:?}");
+        for (p, r) in pts.iter().zip(&rows) {
+            let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+            assert!(
+                (x - (r[1] + shift)).abs() <= dx && (y - r[3]).abs() <= dy,
+                "stage {stage}: drawn ({x}, {y}), CSV ({}, {})",
+                r[1] + shift,
+                r[3]
+            );
+        }
+    }
 
     // The checkpoint is an agent for zson-eval.
     let eval_out = dir.path().join("eval");
@@ -151,6 +181,43 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
         );
         assert!((1..=30).contains(&r.outcome.num_steps), "{r:?}");
     }
+    // And it is the trained network that acted, not the shipped one: on the same first step the
+    // shipped checkpoint gives other action probabilities.
+    let probs = |extra: &[&str], name: &str| -> Vec<f32> {
+        let mcap = dir.path().join(format!("{name}.mcap"));
+        let mut args = vec![
+            "--agent",
+            "semnav",
+            "--episodes",
+            "1",
+            "--max-steps",
+            "2",
+            "--mcap",
+            mcap.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let out = dir.path().join(name);
+        args.extend(["--out", out.to_str().unwrap()]);
+        let o = run(EVAL, &args);
+        assert!(o.status.success(), "{}", text(&o));
+        let eps = zson_record::mcap_reader::read_episodes(&mcap, Default::default()).unwrap();
+        eps[0].steps[1]
+            .action_probs
+            .expect("probabilities")
+            .to_vec()
+    };
+    let ckpt = a.join("checkpoint.zsck");
+    let trained = probs(&["--checkpoint", ckpt.to_str().unwrap()], "trained");
+    let shipped = probs(&[], "shipped");
+    let differ = trained
+        .iter()
+        .zip(&shipped)
+        .any(|(x, y)| (x - y).abs() > 1e-4);
+    assert!(differ, "trained {trained:?}, shipped {shipped:?}");
+    assert_eq!(
+        trained,
+        probs(&["--checkpoint", ckpt.to_str().unwrap()], "again")
+    );
 }
 
 #[test]

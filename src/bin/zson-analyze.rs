@@ -147,7 +147,7 @@ enum Command {
         #[arg(long)]
         chain: bool,
     },
-    /// Two runs paired on (scene_id, episode_id): each metric's difference B − A with a 95%
+    /// Two runs paired on (task, scene_id, episode_id): each metric's difference B − A with a 95%
     /// bootstrap interval and a paired sign-flip test, and the episodes B wins and loses.
     Compare {
         /// Run A (episodes.parquet, .mcap or eval_metrics.json).
@@ -390,7 +390,7 @@ fn run(args: Args) -> Result<()> {
             let c = zson_analysis::compare::compare(&runs[0].1, &runs[1].1, seed);
             if c.paired == 0 {
                 bail!(
-                    "{} and {} share no (scene_id, episode_id): nothing to pair",
+                    "{} and {} share no (task, scene_id, episode_id): nothing to pair",
                     a.display(),
                     b.display()
                 );

@@ -1,4 +1,5 @@
-//! `zson-analyze compare A B`: two runs paired on `(scene_id, episode_id)` — each metric's mean
+//! `zson-analyze compare A B`: two runs paired on `(task, scene_id, episode_id)` (an ImageNav and
+//! an ObjectNav set number their episodes alike) — each metric's mean
 //! difference (B − A) with a seeded bootstrap interval and a paired sign-flip test, and the
 //! episodes B wins and loses.
 
@@ -92,7 +93,7 @@ pub fn sign_flip_p(d: &[f64], seed: u64) -> f64 {
 
 /// Compares run `b` against run `a`.
 pub fn compare(a: &[EpisodeRow], b: &[EpisodeRow], seed: u64) -> Comparison {
-    let key = |r: &EpisodeRow| (r.scene_id.clone(), r.episode_id.clone());
+    let key = |r: &EpisodeRow| (r.task.clone(), r.scene_id.clone(), r.episode_id.clone());
     let in_a: HashMap<_, &EpisodeRow> = a.iter().map(|r| (key(r), r)).collect();
     let pairs: Vec<(&EpisodeRow, &EpisodeRow)> = b
         .iter()
@@ -201,6 +202,37 @@ mod tests {
         assert!((sr.diff.mean - 29.0 / 30.0).abs() < 1e-9);
         assert!(sr.p_value < 0.001, "{}", sr.p_value);
         assert!(c.table("a", "b").contains("wins 29"));
+    }
+
+    #[test]
+    fn pairs_within_a_task_when_both_tasks_number_episodes_alike() {
+        let task = |mut r: EpisodeRow, t: &str| {
+            r.task = t.into();
+            r
+        };
+        // Episode 0 of each task in each run: ObjectNav (1, 0.2) → (1, 0.5), ImageNav (0, 0) →
+        // (1, 0.8).
+        let a = [
+            task(row("0", 1.0, 0.2), "objectnav"),
+            task(row("0", 0.0, 0.0), "imagenav"),
+        ];
+        let b = [
+            task(row("0", 1.0, 0.8), "imagenav"),
+            task(row("0", 1.0, 0.5), "objectnav"),
+        ];
+        let c = compare(&a, &b, 0);
+        // B − A: success 0 and 1 (the ImageNav episode won), SPL 0.3 and 0.8, mean 0.55.
+        assert_eq!((c.paired, c.unpaired, c.won, c.lost), (2, (0, 0), 1, 0));
+        let m = |name: &str| c.metrics.iter().find(|d| d.metric == name).unwrap();
+        assert!((m("success").diff.mean - 0.5).abs() < 1e-12);
+        assert!(
+            (m("spl").diff.mean - 0.55).abs() < 1e-6,
+            "{}",
+            m("spl").diff.mean
+        );
+        // Two positive differences: of the 4 sign patterns only the observed and its mirror
+        // reach |0.55|, p = 1/2 (success: 0 and 1, likewise 1/2).
+        assert!((m("spl").p_value - 0.5).abs() < 0.03);
     }
 
     #[test]

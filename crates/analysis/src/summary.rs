@@ -109,11 +109,22 @@ pub fn summarize(df: &DataFrame, by: Option<&str>, seed: u64) -> PolarsResult<Su
         }
         Some(key) => {
             let keys = df.column(key)?.cast(&DataType::String)?;
+            // An ImageNav episode has no goal category: it is grouped under its task, as the
+            // failure taxonomy counts it.
+            let tasks = match (key, df.column("task")) {
+                ("goal_category", Ok(t)) => Some(t.cast(&DataType::String)?),
+                _ => None,
+            };
+            let task_of = |i: usize| -> Option<String> {
+                let t = tasks.as_ref()?.str().ok()?.get(i)?;
+                Some(t.to_string())
+            };
             for (i, k) in keys.str()?.iter().enumerate() {
-                groups
-                    .entry(k.unwrap_or("(none)").to_string())
-                    .or_default()
-                    .push(i);
+                let k = match k {
+                    Some(k) => k.to_string(),
+                    None => task_of(i).unwrap_or_else(|| "(none)".into()),
+                };
+                groups.entry(k).or_default().push(i);
             }
         }
         None => {}
@@ -312,6 +323,25 @@ mod tests {
             .map(|l| l.split(" | ").next().unwrap())
             .collect();
         assert_eq!(rows, ["| imagenav", "| objectnav", "| overall"]);
+        // By goal category, ImageNav's episodes (no category) form their task's group.
+        let mut df = two_tasks();
+        let cats: Vec<Option<&str>> = vec![
+            Some("bed"),
+            Some("bed"),
+            Some("sofa"),
+            Some("sofa"),
+            None,
+            None,
+            None,
+            None,
+        ];
+        df.with_column(Column::new("goal_category".into(), cats))
+            .unwrap();
+        let c = summarize(&df, Some("goal_category"), 0).unwrap();
+        let keys: Vec<&str> = c.groups.keys().map(String::as_str).collect();
+        assert_eq!(keys, ["bed", "imagenav", "sofa"]);
+        assert_eq!(c.groups["imagenav"].0["success"].mean, 0.75);
+        assert_eq!(c.groups["sofa"].0["success"].mean, 0.5);
         // The difficulty bins: start distances 6, 7, 4, 2 | 2, 3.5, 5.5, 1.5.
         let d = summarize(&two_tasks(), Some("difficulty"), 0).unwrap();
         let n = |g: &str| d.groups[g].0["success"].n;
