@@ -14,7 +14,7 @@ use zson_analysis::failures::{Failure, classify};
 use zson_analysis::plot::{self, Bars, Heatmap, Histogram, Stacked};
 use zson_analysis::summary::summarize;
 use zson_analysis::triage;
-use zson_record::mcap_reader::{McapEpisodes, ReadOptions};
+use zson_record::mcap::{McapEpisodes, ReadOptions};
 use zson_record::rrd::RrdWriter;
 use zson_record::schema::EpisodeRecord;
 use zson_sim::category::Category;

@@ -7,6 +7,5 @@ pub mod analyze;
 pub mod diagnostics;
 pub mod eval;
 pub mod report;
-pub mod resume;
 pub mod summary;
 pub mod train;

@@ -18,9 +18,10 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use tch::{Device, Tensor, nn};
-use zson_agent::encoder::{self, GoalEncoder};
+use zson_agent::encoder::GoalEncoder;
 use zson_agent::framed;
 use zson_agent::ppo::{Ppo, PpoConfig, STOP_BIAS, UpdateStats};
+use zson_agent::registry;
 use zson_agent::semnav::{self, SemNavConfig, SemNavNet, VisualEncoder};
 use zson_agent::vecenv::{TrainSetup, VecEnv};
 use zson_record::rrd::RrdWriter;
@@ -256,7 +257,7 @@ impl Trainer {
         })?;
         let enc_name = options.network.goal_encoder.clone();
         let enc: Arc<dyn GoalEncoder> = Arc::from(
-            encoder::by_name(&enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?,
+            registry::encoder(&enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?,
         );
         if enc.dim() as i64 != options.network.goal_dim {
             bail!(

@@ -86,7 +86,7 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let eps = zson_record::mcap_reader::read_episodes(&mcap, Default::default()).unwrap();
+    let eps = zson_record::mcap::read_episodes(&mcap, Default::default()).unwrap();
     assert_eq!(eps[0].start.agent, "semnav");
     assert!(
         eps[0]

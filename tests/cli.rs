@@ -91,7 +91,7 @@ fn oracle_objectnav_run_records_and_succeeds() {
     // instance of its goal category (within the 1 m view-point radius and the 0.1 m success
     // distance of the box's footprint, taken here as its bounding circle), having walked at
     // least the straight line from where it started.
-    let eps = zson_record::mcap_reader::read_episodes(&mcap, Default::default()).unwrap();
+    let eps = zson_record::mcap::read_episodes(&mcap, Default::default()).unwrap();
     assert_eq!(eps.len(), 3);
     for ep in &eps {
         let last = ep.steps.last().unwrap();
@@ -388,9 +388,9 @@ fn jpeg_quality_sets_the_recorded_frames_quality() {
             ],
         );
         assert!(o.status.success(), "{}", text(&o));
-        let eps = zson_record::mcap_reader::read_episodes(
+        let eps = zson_record::mcap::read_episodes(
             &mcap,
-            zson_record::mcap_reader::ReadOptions { images: true },
+            zson_record::mcap::ReadOptions { images: true },
         )
         .unwrap();
         eps[0]
@@ -475,7 +475,7 @@ fn gen_writes_a_dataset_that_eval_runs_and_a_scene_with_pictures() {
         ],
     );
     assert!(o.status.success(), "{}", text(&o));
-    let scene = zson_sim::scene::Scene::load(&json).unwrap();
+    let scene = zson_sim::load::scene(&json).unwrap();
     assert_eq!(scene.id, "synth/val/4");
     for p in [&png, &rgb] {
         assert!(image::open(p).is_ok(), "{} is a picture", p.display());

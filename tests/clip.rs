@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use zson_agent::clip::ClipEncoder;
-use zson_agent::encoder::{self, GoalEncoder, View, similarity};
-use zson_record::mcap_reader::{ReadOptions, read_episodes};
+use zson_agent::encoder::{GoalEncoder, View, similarity};
+use zson_agent::registry;
+use zson_record::mcap::{ReadOptions, read_episodes};
 use zson_record::tools::PythonEnv;
 use zson_sim::config::AgentConfig;
 use zson_sim::generator::{SceneGenerator, Split};
@@ -108,7 +109,7 @@ fn a_torchscript_clip_embeds_views_and_texts() {
 fn archives_without_both_methods_or_not_torchscript_are_refused_clearly() {
     let dir = tempfile::tempdir().unwrap();
     let (_, bad) = make_archives(dir.path());
-    let e = encoder::by_name(&format!("clip:{}", bad.display()))
+    let e = registry::encoder(&format!("clip:{}", bad.display()))
         .err()
         .expect("an archive without encode_text is refused")
         .to_string();
@@ -118,7 +119,7 @@ fn archives_without_both_methods_or_not_torchscript_are_refused_clearly() {
     );
     let junk = dir.path().join("junk.pt");
     std::fs::write(&junk, b"not a model").unwrap();
-    let e = encoder::by_name(&format!("clip:{}", junk.display()))
+    let e = registry::encoder(&format!("clip:{}", junk.display()))
         .err()
         .expect("junk is refused")
         .to_string();

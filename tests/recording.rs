@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use zson_record::mcap_reader::{ReadOptions, read_episodes};
+use zson_record::mcap::{ReadOptions, read_episodes};
 use zson_record::schema::ImageData;
 use zson_record::table::read_table;
 use zson_record::tools::PythonEnv;

@@ -200,7 +200,7 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
         args.extend(["--out", out.to_str().unwrap()]);
         let o = run(EVAL, &args);
         assert!(o.status.success(), "{}", text(&o));
-        let eps = zson_record::mcap_reader::read_episodes(&mcap, Default::default()).unwrap();
+        let eps = zson_record::mcap::read_episodes(&mcap, Default::default()).unwrap();
         eps[0].steps[1]
             .action_probs
             .expect("probabilities")

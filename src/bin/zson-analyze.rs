@@ -9,7 +9,7 @@ use zson::analyze::{
     HeatmapSource, for_each_episode, mcap_to_rrd, plots, training_curves, triage_report, warn_cut,
 };
 use zson::diagnostics::alignment_set;
-use zson_agent::encoder;
+use zson_agent::registry;
 use zson_analysis::clip::{alignment, episode_similarity, episodes_table};
 use zson_analysis::load::{episodes, load_file};
 use zson_analysis::summary::{Format, GROUPS, summarize};
@@ -235,7 +235,7 @@ fn run(args: Args) -> Result<()> {
             if houses == 0 {
                 bail!("--houses 0: expected at least one house");
             }
-            let enc = encoder::by_name(&goal_encoder)
+            let enc = registry::encoder(&goal_encoder)
                 .with_context(|| format!("--goal-encoder {goal_encoder}"))?;
             let (texts, images) = alignment_set(
                 enc.as_ref(),
@@ -292,9 +292,9 @@ fn run(args: Args) -> Result<()> {
                 .collect();
             let enc = match goal_encoder.as_str() {
                 "none" => None,
-                name => {
-                    Some(encoder::by_name(name).with_context(|| format!("--goal-encoder {name}"))?)
-                }
+                name => Some(
+                    registry::encoder(name).with_context(|| format!("--goal-encoder {name}"))?,
+                ),
             };
             let heat = enc.as_deref().map(|e| HeatmapSource {
                 encoder: e,

@@ -8,7 +8,7 @@ use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use zson::eval::{self, EvalOptions};
 use zson::summary::Summary;
-use zson_agent::policy::AGENTS;
+use zson_agent::registry::AGENTS;
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::TaskKind;
@@ -241,9 +241,9 @@ fn options(a: &Args) -> Result<EvalOptions> {
         None if task == TaskKind::ImageNav => AgentConfig::A,
         None => AgentConfig::B,
     };
-    if !AGENTS.contains(&a.agent.as_str()) && a.agent != "semnav" {
+    if !AGENTS.contains(&a.agent.as_str()) {
         bail!(
-            "--agent {}: unknown agent (expected one of {}, semnav)",
+            "--agent {}: unknown agent (expected one of {})",
             a.agent,
             AGENTS.join(", ")
         );

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use zson::train::{TrainOptions, Trainer, visual_encoder};
-use zson_agent::encoder;
+use zson_agent::registry;
 
 /// Train ZSON's SemanticNav policy with PPO on ImageNav in the train-split houses (goals are goal
 /// images embedded by the goal encoder), or fine-tune it on ObjectNav.
@@ -148,7 +148,7 @@ fn options(a: &Args) -> Result<TrainOptions> {
     {
         bail!("--init {}: no such file", i.display());
     }
-    let enc = encoder::by_name(&a.goal_encoder)
+    let enc = registry::encoder(&a.goal_encoder)
         .with_context(|| format!("--goal-encoder {}", a.goal_encoder))?;
     let mut o = TrainOptions::new(a.out.clone(), enc.dim() as i64, &enc.name());
     o.steps = a.steps;

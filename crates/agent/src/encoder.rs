@@ -7,11 +7,6 @@ use zson_sim::geometry::SceneGeometry;
 use zson_sim::render::{Frame, Outputs, Renderer};
 use zson_sim::task::Goal;
 
-use std::path::Path;
-
-use crate::clip::{ClipEncoder, ClipError};
-use crate::concept::{ConceptEncoder, ConceptParams};
-
 /// What an encoder sees of a view: the rendered frame (RGB for CLIP; the semantic pixels for the
 /// concept encoder) and the house it was rendered in (to name what the semantic ids stand for).
 #[derive(Clone, Copy)]
@@ -33,19 +28,10 @@ pub enum EncoderError {
         /// What is missing.
         what: &'static str,
     },
-    /// The encoder's name is not one this build knows.
-    #[error("unknown goal encoder {0:?} (expected {ENCODERS})")]
-    Unknown(String),
-    /// A CLIP archive could not be used.
-    #[error(transparent)]
-    Clip(#[from] ClipError),
     /// The model failed on an input.
     #[error("the goal encoder's model failed: {0}")]
     Model(String),
 }
-
-/// The encoders `by_name` knows, for messages.
-pub const ENCODERS: &str = "concept or clip:PATH";
 
 /// Embeds views and texts into one L2-normalised space.
 pub trait GoalEncoder: Send + Sync {
@@ -173,20 +159,5 @@ pub fn normalize(v: &mut [f32]) {
         for x in v {
             *x /= n;
         }
-    }
-}
-
-/// The encoder `name` names: `concept` (default parameters) or `clip:PATH` (a TorchScript CLIP
-/// archive, on the GPU when there is one).
-pub fn by_name(name: &str) -> Result<Box<dyn GoalEncoder>, EncoderError> {
-    match name {
-        "concept" => Ok(Box::new(ConceptEncoder::new(ConceptParams::default()))),
-        _ => match name.strip_prefix("clip:") {
-            Some(path) if !path.is_empty() => Ok(Box::new(ClipEncoder::load(
-                Path::new(path),
-                tch::Device::cuda_if_available(),
-            )?)),
-            _ => Err(EncoderError::Unknown(name.to_string())),
-        },
     }
 }

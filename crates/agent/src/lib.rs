@@ -12,6 +12,7 @@ pub mod frontier;
 pub mod goal_cache;
 pub mod policy;
 pub mod ppo;
+pub mod registry;
 pub mod segments;
 pub mod semnav;
 pub mod vecenv;

@@ -103,19 +103,6 @@ pub fn sample_index(probs: impl IntoIterator<Item = f32>, u: f32) -> usize {
     last
 }
 
-/// The agents `--agent` accepts now.
-pub const AGENTS: [&str; 3] = ["random", "oracle", "frontier"];
-
-/// Builds an agent by name.
-pub fn by_name(name: &str) -> Option<Box<dyn Policy>> {
-    match name {
-        "random" => Some(Box::new(RandomPolicy::default())),
-        "oracle" => Some(Box::new(OraclePolicy)),
-        "frontier" => Some(Box::new(crate::frontier::FrontierPolicy::default())),
-        _ => None,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -144,6 +131,5 @@ mod tests {
             let n = a.iter().filter(|x| **x == act).count();
             assert!((60..140).contains(&n), "{act}: {n} of 400");
         }
-        assert!(by_name("oracle").is_some() && by_name("nope").is_none());
     }
 }

@@ -7,8 +7,8 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use zson_analysis::failures::classify;
 use zson_analysis::summary::summarize;
 use zson_record::fixture;
-use zson_record::mcap_reader::{McapEpisodes, ReadOptions};
-use zson_record::mcap_writer::McapWriter;
+use zson_record::mcap::McapWriter;
+use zson_record::mcap::{McapEpisodes, ReadOptions};
 use zson_record::schema::EpisodeRecord;
 use zson_record::table::{EpisodeRow, to_frame};
 

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use polars::prelude::*;
-use zson_record::mcap_reader::{McapEpisodes, ReadOptions};
+use zson_record::mcap::{McapEpisodes, ReadOptions};
 use zson_record::table::{self, EpisodeRow};
 
 /// Errors of loading.
@@ -23,7 +23,7 @@ pub enum LoadError {
     Table(#[from] table::TableError),
     /// The recording could not be read.
     #[error(transparent)]
-    Mcap(#[from] zson_record::mcap_writer::McapError),
+    Mcap(#[from] zson_record::mcap::McapError),
     /// Polars refused.
     #[error("polars: {0}")]
     Polars(#[from] PolarsError),

@@ -9,7 +9,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use zson_record::fixture;
-use zson_record::mcap_writer::McapWriter;
+use zson_record::mcap::McapWriter;
 use zson_record::rrd::RrdWriter;
 use zson_record::schema::{EpisodeRecord, SceneBox};
 

@@ -4,8 +4,7 @@
 //! It also knows where the project's Python tools live ([`tools`]), so that programs can say how to
 //! open what they wrote and tests can check files with the formats' own readers.
 
-pub mod mcap_reader;
-pub mod mcap_writer;
+pub mod mcap;
 pub mod rrd;
 pub mod schema;
 pub mod table;

@@ -171,7 +171,7 @@ fn the_rust_reader_reads_another_producers_mcap_in_the_same_schema() {
     cmd.arg("-c").arg(WRITE_FOREIGN_MCAP_PY).arg(&path);
     let (ok, _, err) = PythonEnv::run(cmd, "python").unwrap();
     assert!(ok, "python mcap writer failed:\n{err}");
-    let eps = zson_record::mcap_reader::read_episodes(&path, Default::default()).unwrap();
+    let eps = zson_record::mcap::read_episodes(&path, Default::default()).unwrap();
     assert_eq!(eps.len(), 1);
     let e = &eps[0];
     assert_eq!(e.start.scene_id, "hm3d/val/00800");

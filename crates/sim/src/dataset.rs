@@ -99,7 +99,7 @@ pub fn load_scene(
     match scenes_dir {
         Some(dir) => {
             let file = dir.join(scene_path(&id));
-            let scene = Scene::load(&file)?;
+            let scene = crate::load::scene(&file)?;
             if scene.id != id {
                 return Err(SceneError::File {
                     path: file.display().to_string(),

@@ -7,7 +7,7 @@ use crate::category::{Category, PRIORS, Placement};
 use crate::geom::{OrientedBox, Rect, Vec2};
 use crate::geometry::SceneGeometry;
 use crate::material::Material;
-use crate::nav::NavGrid;
+use crate::nav::unreachable_room;
 use crate::rng::{Rng, seed_for};
 use crate::room::RoomType;
 use crate::scene::{Door, Object, Room, SCENE_FORMAT_VERSION, Scene, SceneError};
@@ -924,18 +924,6 @@ fn make_reachable(mut scene: Scene) -> Result<Scene, SceneError> {
             }
         }
     }
-}
-
-/// The first room without navigable cells in the main area, for the widest agent.
-pub fn unreachable_room(geo: &SceneGeometry) -> Option<usize> {
-    let nav = NavGrid::new(geo, 0.18, 0.88);
-    let main = nav.main_component();
-    (0..geo.scene.rooms.len()).find(|&r| {
-        let inner = geo.scene.rooms[r].rect().inflate(-0.2);
-        !nav.free_cells_in_rect(&inner)
-            .iter()
-            .any(|&c| nav.component_of(c) == main)
-    })
 }
 
 #[cfg(test)]

@@ -17,6 +17,7 @@ pub mod font;
 pub mod generator;
 pub mod geom;
 pub mod geometry;
+pub mod load;
 pub mod map;
 pub mod material;
 pub mod metrics;

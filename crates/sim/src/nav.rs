@@ -783,6 +783,18 @@ impl Sweep {
     }
 }
 
+/// The first room without navigable cells in the main area, for the widest agent.
+pub fn unreachable_room(geo: &SceneGeometry) -> Option<usize> {
+    let nav = NavGrid::new(geo, 0.18, 0.88);
+    let main = nav.main_component();
+    (0..geo.scene.rooms.len()).find(|&r| {
+        let inner = geo.scene.rooms[r].rect().inflate(-0.2);
+        !nav.free_cells_in_rect(&inner)
+            .iter()
+            .any(|&c| nav.component_of(c) == main)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,8 +2,6 @@
 //! what the generator makes; [`crate::geometry::SceneGeometry`] turns it into prisms to render and
 //! collide with.
 
-use std::path::Path;
-
 use serde::{Deserialize, Serialize};
 
 use crate::category::Category;
@@ -176,7 +174,7 @@ impl Scene {
 
     /// Checks the geometric rules that do not need navigation: sane sizes, rooms that do not
     /// overlap, doors on a wall shared by two rooms, objects inside their room.
-    /// Reachability is checked by [`crate::geometry::SceneGeometry::validate_reachable`].
+    /// Reachability is checked when a house is loaded from a file ([`crate::load::scene`]).
     pub fn validate(&self) -> Result<(), SceneError> {
         let bad = |message: String| SceneError::Invalid {
             scene: self.id.clone(),
@@ -337,29 +335,6 @@ impl Scene {
         })?;
         Ok(scene)
     }
-
-    /// Reads and validates a scene JSON file: the rules of [`Scene::validate`], and every room
-    /// reachable for the widest agent (radius 0.18 m) from the main navigable area. A layout that
-    /// breaks a rule is refused, never silently fixed.
-    pub fn load(path: &Path) -> Result<Scene, SceneError> {
-        let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::File {
-            path: origin.clone(),
-            message: e.to_string(),
-        })?;
-        let scene = Scene::from_json(&text, &origin)?;
-        let geo = crate::geometry::SceneGeometry::new(scene)?;
-        if let Some(r) = crate::generator::unreachable_room(&geo) {
-            return Err(SceneError::File {
-                path: origin,
-                message: format!(
-                    "room {r} ({}) cannot be reached from the rest of the house by an agent of radius 0.18 m",
-                    geo.scene.rooms[r].kind
-                ),
-            });
-        }
-        Ok(geo.scene)
-    }
 }
 
 #[cfg(test)]
@@ -439,22 +414,6 @@ pub(crate) mod tests {
         });
         let e = s.validate().unwrap_err().to_string();
         assert!(e.contains("outside its room"), "{e}");
-    }
-
-    #[test]
-    fn unreachable_room_in_a_file_is_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("house.json");
-        let mut s = two_rooms();
-        std::fs::write(&p, s.to_json()).unwrap();
-        assert!(Scene::load(&p).is_ok());
-        s.doors.clear();
-        std::fs::write(&p, s.to_json()).unwrap();
-        let e = Scene::load(&p).unwrap_err().to_string();
-        assert!(
-            e.contains("house.json") && e.contains("cannot be reached"),
-            "{e}"
-        );
     }
 
     #[test]

@@ -10,7 +10,7 @@
 //! of consecutive episodes in one house: it is the same for all of them, and logged per episode it
 //! was most of a short episode's bytes. Foxglove keeps a scene entity until it is replaced and
 //! shows the latest image before the cursor, so every episode still shows its house; the reader
-//! ([`crate::mcap_reader`]) gives every episode its house's boxes and map.
+//! ([`super::reader`]) gives every episode its house's boxes and map.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -19,192 +19,13 @@ use std::path::{Path, PathBuf};
 
 use foxglove::Encode;
 use foxglove::messages as fg;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-use crate::schema::{EpisodeOutcome, EpisodeRecord, EpisodeStart, ImageData};
-
-/// Simulated time of one step, nanoseconds.
-pub const STEP_NS: u64 = 100_000_000;
-/// Simulated pause between episodes, nanoseconds.
-pub const EPISODE_GAP_NS: u64 = 1_000_000_000;
-
-/// The topics. A channel is declared when its first message is written, so a file holds only the
-/// channels its run records, numbered 1, 2, ... in the order they were first used.
-pub mod topics {
-    /// Episode start and end (JSON).
-    pub const EPISODE: &str = "/episode";
-    /// Every step (JSON).
-    pub const STEP: &str = "/step";
-    /// Ego RGB, JPEG or PNG (foxglove.CompressedImage).
-    pub const RGB: &str = "/camera/rgb";
-    /// Ego RGB, raw `rgb8` (foxglove.RawImage), when raw images are recorded.
-    pub const RGB_RAW: &str = "/camera/rgb_raw";
-    /// Depth in metres, `32FC1` (foxglove.RawImage).
-    pub const DEPTH: &str = "/camera/depth";
-    /// Camera intrinsics (foxglove.CameraCalibration), at each episode's start.
-    pub const CALIBRATION: &str = "/camera/calibration";
-    /// map → world (at each episode's start), world → agent (every step), agent → camera
-    /// (foxglove.FrameTransform).
-    pub const TF: &str = "/tf";
-    /// Walls and objects as boxes with labels (foxglove.SceneUpdate), when the house changes.
-    pub const SCENE: &str = "/scene";
-    /// The top-down map (foxglove.CompressedImage), when the house changes.
-    pub const MAP: &str = "/map";
-    /// ImageNav goal image (foxglove.CompressedImage), at each episode's start.
-    pub const GOAL_IMAGE: &str = "/goal/image";
-}
-
-/// The id of the scene entity every `/scene` message replaces (one house is shown at a time).
-pub const HOUSE_ENTITY: &str = "house";
-
-/// Frame ids used by the transforms and images.
-pub mod frames {
-    /// The root: Z up (as Foxglove's 3D panel and ROS expect), the parent of [`WORLD`]:
-    /// `map` x = Habitat x, `map` y = −Habitat z, `map` z = Habitat y.
-    pub const MAP: &str = "map";
-    /// The house, in Habitat's frame (+y up).
-    pub const WORLD: &str = "world";
-    /// The agent's base (Habitat frame: +y up, looking along -z).
-    pub const AGENT: &str = "agent";
-    /// The camera's optical frame (+z forward, +x right, +y down, as Foxglove expects).
-    pub const CAMERA: &str = "camera";
-}
-
-/// A `/episode` message: the start (with the episode's metadata) or the end (with the outcome).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "event", rename_all = "snake_case")]
-pub enum EpisodeMessage {
-    /// The episode begins.
-    Start(Box<EpisodeStart>),
-    /// The episode ended.
-    End(EpisodeOutcome),
-}
-
-/// JSON schema of `/episode`.
-pub const EPISODE_SCHEMA: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "zson.Episode",
-  "description": "Episode start (event=start: metadata) or end (event=end: outcome and metrics under Habitat's names)",
-  "type": "object",
-  "required": ["event", "scene_id", "episode_id"],
-  "properties": {
-    "event": {"enum": ["start", "end"]},
-    "scene_id": {"type": "string"},
-    "episode_id": {"type": "string"},
-    "task": {"type": "string"},
-    "goal": {"type": "string"},
-    "goal_category": {"type": ["string", "null"]},
-    "goal_room": {"type": ["string", "null"]},
-    "agent": {"type": "string"},
-    "checkpoint": {"type": ["string", "null"]},
-    "goal_encoder": {"type": ["string", "null"]},
-    "config": {"type": "string"},
-    "seed": {"type": "integer"},
-    "start_position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
-    "start_rotation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
-    "geodesic_distance": {"type": "number"},
-    "goal_position": {"type": ["array", "null"], "items": {"type": "number"}},
-    "goal_rotation": {"type": ["array", "null"], "items": {"type": "number"}},
-    "camera": {"type": "object", "properties": {"width": {"type": "integer"}, "height": {"type": "integer"}, "focal": {"type": "number"}, "mount_height": {"type": "number"}}},
-    "shortest_path": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
-    "goal_embedding": {"type": ["array", "null"], "items": {"type": "number"}},
-    "map_origin": {"type": "array", "items": {"type": "number"}},
-    "map_pixels_per_metre": {"type": "number"},
-    "success": {"type": "number"},
-    "angle_success": {"type": "number"},
-    "spl": {"type": "number"},
-    "soft_spl": {"type": "number"},
-    "distance_to_goal": {"type": ["number", "null"]},
-    "angle_to_goal": {"type": "number"},
-    "collisions.count": {"type": "integer"},
-    "num_steps": {"type": "integer"},
-    "path_length": {"type": "number"},
-    "outcome": {"enum": ["success", "stopped_outside", "step_limit"]}
-  }
-}"#;
-
-/// JSON schema of `/step`.
-pub const STEP_SCHEMA: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "zson.Step",
-  "description": "One step: step 0 is the observation after reset, step k the state after the k-th action",
-  "type": "object",
-  "required": ["scene_id", "episode_id", "step", "position", "rotation", "reward", "distance_to_goal"],
-  "properties": {
-    "scene_id": {"type": "string", "description": "with episode_id, the key of the step's episode"},
-    "episode_id": {"type": "string"},
-    "step": {"type": "integer"},
-    "position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
-    "rotation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
-    "action": {"type": ["integer", "null"], "description": "0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT"},
-    "action_name": {"type": ["string", "null"]},
-    "reward": {"type": "number"},
-    "reward_terms": {"type": "array", "items": {"type": "number"}, "description": "success, angle_success, progress, angle_progress, slack"},
-    "distance_to_goal": {"type": ["number", "null"]},
-    "angle_to_goal": {"type": "number"},
-    "collided": {"type": "boolean"},
-    "goal_visible": {"type": ["number", "null"]},
-    "room": {"type": ["string", "null"]},
-    "goal_similarity": {"type": ["number", "null"]},
-    "action_probs": {"type": ["array", "null"], "items": {"type": "number"}},
-    "value": {"type": ["number", "null"]}
-  }
-}"#;
-
-/// Errors of the MCAP sink and reader.
-#[derive(Debug, thiserror::Error)]
-pub enum McapError {
-    /// The file could not be opened, created or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The error.
-        source: std::io::Error,
-    },
-    /// The MCAP library refused.
-    #[error("{path}: {source}")]
-    Mcap {
-        /// The file.
-        path: PathBuf,
-        /// The error.
-        source: ::mcap::McapError,
-    },
-    /// A message does not follow the schema.
-    #[error("{path}: {what}")]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        what: String,
-    },
-}
-
-/// How a topic's messages are encoded: JSON with zson's schema, or one of Foxglove's protobuf
-/// schemas.
-fn channel_schema(topic: &str) -> Option<(String, String, Vec<u8>, &'static str)> {
-    let json = |name: &str, schema: &str| {
-        Some((
-            name.to_string(),
-            "jsonschema".to_string(),
-            schema.as_bytes().to_vec(),
-            "json",
-        ))
-    };
-    let proto = |schema: Option<foxglove::Schema>| {
-        schema.map(|s| (s.name, s.encoding, s.data.into_owned(), "protobuf"))
-    };
-    match topic {
-        topics::EPISODE => json("zson.Episode", EPISODE_SCHEMA),
-        topics::STEP => json("zson.Step", STEP_SCHEMA),
-        topics::RGB | topics::MAP | topics::GOAL_IMAGE => proto(fg::CompressedImage::get_schema()),
-        topics::RGB_RAW | topics::DEPTH => proto(fg::RawImage::get_schema()),
-        topics::CALIBRATION => proto(fg::CameraCalibration::get_schema()),
-        topics::TF => proto(fg::FrameTransform::get_schema()),
-        topics::SCENE => proto(fg::SceneUpdate::get_schema()),
-        _ => None,
-    }
-}
+use super::format::{
+    EPISODE_GAP_NS, EpisodeMessage, HOUSE_ENTITY, McapError, STEP_NS, channel_schema, frames,
+    topics,
+};
+use crate::schema::{EpisodeRecord, EpisodeStart, ImageData};
 
 /// A `/step` message: the step, keyed by its episode's `(scene_id, episode_id)` (episode ids
 /// repeat across houses, so a step joins its episode by both).
@@ -537,6 +358,12 @@ impl McapWriter {
             .map_err(|e| self.mcap_err(e))
     }
 
+    /// Records that the house last logged is `scene_id`'s, as when its episodes were written
+    /// here (copied episodes carry their house's messages).
+    pub(super) fn set_house(&mut self, scene_id: &str) {
+        self.house = Some(scene_id.to_string());
+    }
+
     /// Ends the chunk in progress and flushes (after copied episodes).
     pub fn flush(&mut self) -> Result<(), McapError> {
         self.writer.flush().map_err(|e| self.mcap_err(e))
@@ -630,52 +457,11 @@ fn scene_update(start: &EpisodeStart, t: u64) -> fg::SceneUpdate {
     }
 }
 
-/// Copies the first `n` complete episodes of an `.mcap` this writer made into `to` (for
-/// `--resume`), message for message and chunk for chunk, and returns their keys
-/// `(scene_id, episode_id)` in order. `to` then knows the last copied episode's house, as the
-/// writer of `from` did, so the episodes it writes next come out as they did there.
-pub fn copy_episodes(
-    from: &Path,
-    to: &mut McapWriter,
-    n: usize,
-) -> Result<Vec<(String, String)>, McapError> {
-    let mut raw = crate::mcap_reader::RawMessages::open(from)?;
-    let mut keys = Vec::new();
-    let mut buffered: Vec<crate::mcap_reader::RawMessage> = Vec::new();
-    while keys.len() < n {
-        let Some(m) = raw.next_message()? else { break };
-        let end = if m.topic == topics::EPISODE {
-            match serde_json::from_slice::<EpisodeMessage>(&m.data) {
-                Ok(EpisodeMessage::End(o)) => Some((o.scene_id, o.episode_id)),
-                Ok(EpisodeMessage::Start(_)) => None,
-                Err(e) => {
-                    return Err(McapError::Format {
-                        path: from.to_path_buf(),
-                        what: format!("/episode message: {e}"),
-                    });
-                }
-            }
-        } else {
-            None
-        };
-        buffered.push(m);
-        if let Some(key) = end {
-            // Only whole episodes are copied, each ending its chunk as when it was written.
-            for m in buffered.drain(..) {
-                to.copy(&m.topic, &m.header, &m.data)?;
-            }
-            to.flush()?;
-            to.house = Some(key.0.clone());
-            keys.push(key);
-        }
-    }
-    Ok(keys)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::fixture;
+    use crate::mcap::{EPISODE_SCHEMA, STEP_SCHEMA};
 
     fn keys(v: &serde_json::Value) -> Vec<String> {
         v.as_object().unwrap().keys().cloned().collect()
@@ -723,7 +509,7 @@ mod tests {
         w.write(&fixture::episode("s/0", 0, 3)).unwrap();
         w.write(&fixture::episode("s/0", 1, 2)).unwrap();
         w.finish().unwrap();
-        let mut raw = crate::mcap_reader::RawMessages::open(&path).unwrap();
+        let mut raw = super::super::reader::RawMessages::open(&path).unwrap();
         let mut steps = Vec::new();
         let mut last = 0;
         while let Some(m) = raw.next_message().unwrap() {

@@ -11,7 +11,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use zson_record::table;
 
-use crate::eval::{EpisodeResult, EvalOptions, Planned, RunSinks, Sinks};
+use super::options::EvalOptions;
+use super::plan::Planned;
+use super::sinks::{EpisodeResult, RunSinks, Sinks};
 
 /// Where a recording waits while it is copied back.
 fn aside(path: &Path) -> PathBuf {
@@ -147,7 +149,7 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
                 .collect()
         } else {
             let w = sinks.mcap_mut().context("mcap writer")?;
-            zson_record::mcap_writer::copy_episodes(src, w, n)?
+            zson_record::mcap::copy_episodes(src, w, n)?
         };
         if got != want {
             bail!(
@@ -170,4 +172,17 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
         .collect();
     sinks.set_rows(rows)?;
     Ok(RunSinks { inner: sinks, done })
+}
+
+/// Fresh files, or with `--resume` the files of an interrupted run with its completed episodes
+/// carried over.
+pub fn create_or_resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
+    if opts.resume {
+        resume(opts, plan)
+    } else {
+        Ok(RunSinks {
+            inner: Sinks::create(opts)?,
+            done: Vec::new(),
+        })
+    }
 }

@@ -21,7 +21,7 @@ use ::mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReader
 use foxglove::Decode;
 use foxglove::messages as fg;
 
-use crate::mcap_writer::{EpisodeMessage, McapError, topics};
+use super::format::{EpisodeMessage, McapError, topics};
 use crate::schema::{EpisodeRecord, ImageData, StepRecord};
 
 /// The longest record read, 4 GiB as in Python's `mcap` reader. A writer killed inside a chunk
@@ -804,7 +804,7 @@ fn attach(step: &mut StepRecord, topic: &str, img: ImageData) {
     }
 }
 
-/// The scene's labelled boxes from `/scene` (as `mcap_writer` writes them: walls translucent
+/// The scene's labelled boxes from `/scene` (as the writer writes them: walls translucent
 /// and unlabelled, each other cube followed in order by its label).
 fn decode_scene(m: &MessageRef<'_>) -> Result<Vec<crate::schema::SceneBox>, String> {
     let u = fg::SceneUpdate::decode(m.data)
@@ -892,7 +892,7 @@ pub fn read_episodes(path: &Path, options: ReadOptions) -> Result<Vec<EpisodeRec
 mod tests {
     use super::*;
     use crate::fixture;
-    use crate::mcap_writer::{McapWriter, copy_episodes};
+    use crate::mcap::{McapWriter, copy_episodes};
 
     fn write(path: &Path, eps: &[EpisodeRecord]) {
         let mut w = McapWriter::create(path).unwrap();

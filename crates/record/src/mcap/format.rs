@@ -1,0 +1,192 @@
+//! The MCAP format zson writes and reads: topics, frames, simulated times, the JSON messages of
+//! `/episode` and `/step` with their schemas, and each topic's encoding.
+
+use foxglove::Encode;
+use foxglove::messages as fg;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+use crate::schema::{EpisodeOutcome, EpisodeStart};
+
+/// Simulated time of one step, nanoseconds.
+pub const STEP_NS: u64 = 100_000_000;
+/// Simulated pause between episodes, nanoseconds.
+pub const EPISODE_GAP_NS: u64 = 1_000_000_000;
+
+/// The topics. A channel is declared when its first message is written, so a file holds only the
+/// channels its run records, numbered 1, 2, ... in the order they were first used.
+pub mod topics {
+    /// Episode start and end (JSON).
+    pub const EPISODE: &str = "/episode";
+    /// Every step (JSON).
+    pub const STEP: &str = "/step";
+    /// Ego RGB, JPEG or PNG (foxglove.CompressedImage).
+    pub const RGB: &str = "/camera/rgb";
+    /// Ego RGB, raw `rgb8` (foxglove.RawImage), when raw images are recorded.
+    pub const RGB_RAW: &str = "/camera/rgb_raw";
+    /// Depth in metres, `32FC1` (foxglove.RawImage).
+    pub const DEPTH: &str = "/camera/depth";
+    /// Camera intrinsics (foxglove.CameraCalibration), at each episode's start.
+    pub const CALIBRATION: &str = "/camera/calibration";
+    /// map → world (at each episode's start), world → agent (every step), agent → camera
+    /// (foxglove.FrameTransform).
+    pub const TF: &str = "/tf";
+    /// Walls and objects as boxes with labels (foxglove.SceneUpdate), when the house changes.
+    pub const SCENE: &str = "/scene";
+    /// The top-down map (foxglove.CompressedImage), when the house changes.
+    pub const MAP: &str = "/map";
+    /// ImageNav goal image (foxglove.CompressedImage), at each episode's start.
+    pub const GOAL_IMAGE: &str = "/goal/image";
+}
+
+/// The id of the scene entity every `/scene` message replaces (one house is shown at a time).
+pub const HOUSE_ENTITY: &str = "house";
+
+/// Frame ids used by the transforms and images.
+pub mod frames {
+    /// The root: Z up (as Foxglove's 3D panel and ROS expect), the parent of [`WORLD`]:
+    /// `map` x = Habitat x, `map` y = −Habitat z, `map` z = Habitat y.
+    pub const MAP: &str = "map";
+    /// The house, in Habitat's frame (+y up).
+    pub const WORLD: &str = "world";
+    /// The agent's base (Habitat frame: +y up, looking along -z).
+    pub const AGENT: &str = "agent";
+    /// The camera's optical frame (+z forward, +x right, +y down, as Foxglove expects).
+    pub const CAMERA: &str = "camera";
+}
+
+/// A `/episode` message: the start (with the episode's metadata) or the end (with the outcome).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum EpisodeMessage {
+    /// The episode begins.
+    Start(Box<EpisodeStart>),
+    /// The episode ended.
+    End(EpisodeOutcome),
+}
+
+/// JSON schema of `/episode`.
+pub const EPISODE_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "zson.Episode",
+  "description": "Episode start (event=start: metadata) or end (event=end: outcome and metrics under Habitat's names)",
+  "type": "object",
+  "required": ["event", "scene_id", "episode_id"],
+  "properties": {
+    "event": {"enum": ["start", "end"]},
+    "scene_id": {"type": "string"},
+    "episode_id": {"type": "string"},
+    "task": {"type": "string"},
+    "goal": {"type": "string"},
+    "goal_category": {"type": ["string", "null"]},
+    "goal_room": {"type": ["string", "null"]},
+    "agent": {"type": "string"},
+    "checkpoint": {"type": ["string", "null"]},
+    "goal_encoder": {"type": ["string", "null"]},
+    "config": {"type": "string"},
+    "seed": {"type": "integer"},
+    "start_position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+    "start_rotation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
+    "geodesic_distance": {"type": "number"},
+    "goal_position": {"type": ["array", "null"], "items": {"type": "number"}},
+    "goal_rotation": {"type": ["array", "null"], "items": {"type": "number"}},
+    "camera": {"type": "object", "properties": {"width": {"type": "integer"}, "height": {"type": "integer"}, "focal": {"type": "number"}, "mount_height": {"type": "number"}}},
+    "shortest_path": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+    "goal_embedding": {"type": ["array", "null"], "items": {"type": "number"}},
+    "map_origin": {"type": "array", "items": {"type": "number"}},
+    "map_pixels_per_metre": {"type": "number"},
+    "success": {"type": "number"},
+    "angle_success": {"type": "number"},
+    "spl": {"type": "number"},
+    "soft_spl": {"type": "number"},
+    "distance_to_goal": {"type": ["number", "null"]},
+    "angle_to_goal": {"type": "number"},
+    "collisions.count": {"type": "integer"},
+    "num_steps": {"type": "integer"},
+    "path_length": {"type": "number"},
+    "outcome": {"enum": ["success", "stopped_outside", "step_limit"]}
+  }
+}"#;
+
+/// JSON schema of `/step`.
+pub const STEP_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "zson.Step",
+  "description": "One step: step 0 is the observation after reset, step k the state after the k-th action",
+  "type": "object",
+  "required": ["scene_id", "episode_id", "step", "position", "rotation", "reward", "distance_to_goal"],
+  "properties": {
+    "scene_id": {"type": "string", "description": "with episode_id, the key of the step's episode"},
+    "episode_id": {"type": "string"},
+    "step": {"type": "integer"},
+    "position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+    "rotation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
+    "action": {"type": ["integer", "null"], "description": "0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT"},
+    "action_name": {"type": ["string", "null"]},
+    "reward": {"type": "number"},
+    "reward_terms": {"type": "array", "items": {"type": "number"}, "description": "success, angle_success, progress, angle_progress, slack"},
+    "distance_to_goal": {"type": ["number", "null"]},
+    "angle_to_goal": {"type": "number"},
+    "collided": {"type": "boolean"},
+    "goal_visible": {"type": ["number", "null"]},
+    "room": {"type": ["string", "null"]},
+    "goal_similarity": {"type": ["number", "null"]},
+    "action_probs": {"type": ["array", "null"], "items": {"type": "number"}},
+    "value": {"type": ["number", "null"]}
+  }
+}"#;
+
+/// Errors of the MCAP sink and reader.
+#[derive(Debug, thiserror::Error)]
+pub enum McapError {
+    /// The file could not be opened, created or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The MCAP library refused.
+    #[error("{path}: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: ::mcap::McapError,
+    },
+    /// A message does not follow the schema.
+    #[error("{path}: {what}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// How a topic's messages are encoded: JSON with zson's schema, or one of Foxglove's protobuf
+/// schemas.
+pub(super) fn channel_schema(topic: &str) -> Option<(String, String, Vec<u8>, &'static str)> {
+    let json = |name: &str, schema: &str| {
+        Some((
+            name.to_string(),
+            "jsonschema".to_string(),
+            schema.as_bytes().to_vec(),
+            "json",
+        ))
+    };
+    let proto = |schema: Option<foxglove::Schema>| {
+        schema.map(|s| (s.name, s.encoding, s.data.into_owned(), "protobuf"))
+    };
+    match topic {
+        topics::EPISODE => json("zson.Episode", EPISODE_SCHEMA),
+        topics::STEP => json("zson.Step", STEP_SCHEMA),
+        topics::RGB | topics::MAP | topics::GOAL_IMAGE => proto(fg::CompressedImage::get_schema()),
+        topics::RGB_RAW | topics::DEPTH => proto(fg::RawImage::get_schema()),
+        topics::CALIBRATION => proto(fg::CameraCalibration::get_schema()),
+        topics::TF => proto(fg::FrameTransform::get_schema()),
+        topics::SCENE => proto(fg::SceneUpdate::get_schema()),
+        _ => None,
+    }
+}
