@@ -128,7 +128,7 @@ mod tests {
             collisions: 2,
             num_steps: 10,
             path_length: 2.0,
-            outcome: "x".into(),
+            outcome: None,
         }
     }
 

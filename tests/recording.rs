@@ -303,7 +303,7 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
         chosen.start.scene_id.clone(),
         format!("ep {}", chosen.start.episode_id),
         chosen.start.goal.clone(),
-        chosen.outcome.outcome.clone(),
+        chosen.outcome.outcome.unwrap().to_string(),
     ];
     assert!(
         told.iter().all(|t| name.contains(t.as_str())),
@@ -1204,7 +1204,7 @@ fn python_reads_every_step_field_the_simulator_produced() {
             rooms += usize::from(r.info.room.is_some());
             visible += usize::from(r.info.goal_visible.is_some_and(|g| g > 0.0));
             at += 1;
-            if r.done {
+            if r.done() {
                 for (field, x) in [
                     ("success", r.info.success as u8 as f32),
                     ("spl", r.info.spl),

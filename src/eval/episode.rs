@@ -275,7 +275,7 @@ impl Worker<'_> {
         let info = env.info().cloned().context("reset gave no info")?;
         let mut steps = vec![step_record(ep, &obs, &info, None, opts)?];
         steps[0].goal_similarity = goal_sim(&obs)?;
-        let last = loop {
+        let (last, ended) = loop {
             let decision = self.agent.act(&obs, env);
             let r = env.step(decision.action)?;
             let mut rec = step_record(
@@ -287,9 +287,10 @@ impl Worker<'_> {
             )?;
             rec.goal_similarity = goal_sim(&r.observation)?;
             steps.push(rec);
+            let ended = r.outcome();
             obs = r.observation;
-            if r.done {
-                break r.info;
+            if let Some(outcome) = ended {
+                break (r.info, outcome);
             }
         };
         let outcome = EpisodeOutcome {
@@ -304,13 +305,7 @@ impl Worker<'_> {
             collisions: last.collisions,
             num_steps: last.num_steps,
             path_length: last.path_length,
-            outcome: if last.success {
-                "success".into()
-            } else if last.num_steps >= opts.max_steps {
-                "step_limit".into()
-            } else {
-                "stopped_outside".into()
-            },
+            outcome: Some(ended),
         };
         Ok(EpisodeRecord {
             start,

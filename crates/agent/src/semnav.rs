@@ -1024,8 +1024,9 @@ mod tests {
                 assert!(d.value.is_some());
                 actions.push(d.action);
                 let r = env.step(d.action).unwrap();
+                let done = r.done();
                 obs = r.observation;
-                if r.done {
+                if done {
                     break;
                 }
             }

@@ -344,12 +344,12 @@ impl Slot {
         };
         let t = Transition {
             reward: r.reward,
-            done: r.done,
+            done: r.done(),
             success: r.info.success,
             spl: r.info.spl,
             collided: r.info.collided,
         };
-        if r.done {
+        if r.done() {
             self.start(slots, setup, order, encoder)?;
         } else {
             self.frame = r.observation.frame;

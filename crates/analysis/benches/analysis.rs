@@ -42,7 +42,7 @@ fn walk(n: u32, steps: u32) -> EpisodeRecord {
         })
         .collect();
     ep.outcome.success = 0.0;
-    ep.outcome.outcome = "step_limit".into();
+    ep.outcome.outcome = Some(zson_sim::task::Outcome::StepLimit);
     ep
 }
 

@@ -185,7 +185,7 @@ mod tests {
                 collisions: 0,
                 num_steps: 10,
                 path_length: 1.0,
-                outcome: "x".into(),
+                outcome: None,
             },
         }
     }

@@ -23,6 +23,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 use zson_record::schema::{EpisodeRecord, StepRecord};
+use zson_sim::task::Outcome;
 
 /// The goal counts as seen once it covers this share of the view (1%: a few objects' worth of
 /// pixels at 128×128, well above single stray pixels at a doorway's edge).
@@ -201,7 +202,7 @@ pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
             .iter()
             .any(|s| s.distance_to_goal <= at_sight - APPROACH)
     });
-    let stopped = ep.outcome.outcome == "stopped_outside";
+    let stopped = ep.outcome.outcome == Some(Outcome::StoppedOutside);
     let (is_stuck, is_looping) = (stuck(steps), looping(steps));
     let category = ep.start.goal_category.as_deref().unwrap_or("");
     let stop_at = steps.last().map(|s| (s.position[0], s.position[2]));
@@ -383,7 +384,7 @@ mod tests {
                 collisions: 0,
                 num_steps: steps.len() as u32,
                 path_length: 0.0,
-                outcome: outcome.into(),
+                outcome: Outcome::from_name(outcome),
             },
             steps,
         }

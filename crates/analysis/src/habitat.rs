@@ -265,7 +265,8 @@ pub fn load_eval_metrics(path: &Path) -> Result<HabitatRun, HabitatError> {
                 collisions: collisions as u32,
                 num_steps: num_steps as u32,
                 path_length: walked as f32,
-                outcome: if success > 0.5 { "success" } else { "failure" }.into(),
+                // ZSON's metrics say whether an episode succeeded, not how it failed.
+                outcome: (success > 0.5).then_some(zson_sim::task::Outcome::Success),
             },
         });
     }

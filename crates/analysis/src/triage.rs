@@ -284,7 +284,7 @@ mod tests {
         ep.outcome.success = 0.0;
         ep.outcome.spl = 0.0;
         ep.outcome.soft_spl = soft_spl;
-        ep.outcome.outcome = outcome.into();
+        ep.outcome.outcome = zson_sim::task::Outcome::from_name(outcome);
         ep.outcome.distance_to_goal = 3.5 - 0.25 * steps as f32;
         ep.outcome.num_steps = steps;
         ep.outcome.collisions = 1;
@@ -368,7 +368,7 @@ mod tests {
     fn the_map_shows_the_trajectory_and_the_report_has_every_part() {
         let mut ep = zson_record::fixture::episode("synth/val/0", 3, 8);
         ep.outcome.success = 0.0;
-        ep.outcome.outcome = "step_limit".into();
+        ep.outcome.outcome = Some(zson_sim::task::Outcome::StepLimit);
         // A 100 × 100 px map at 20 px/m: the fixture's path (x 1–3 m, z 2 m) lies on it.
         let blank = RgbImage::from_pixel(100, 100, Rgb([255, 255, 255]));
         let mut png = Vec::new();

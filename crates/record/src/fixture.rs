@@ -124,7 +124,7 @@ pub fn episode(scene: &str, n: u32, steps: u32) -> EpisodeRecord {
             collisions: 1,
             num_steps: steps,
             path_length: 0.25 * steps as f32,
-            outcome: "step_limit".into(),
+            outcome: Some(zson_sim::task::Outcome::StepLimit),
         },
     }
 }

@@ -2,6 +2,7 @@
 //! every sink (rerun, MCAP, parquet) and by analysis.
 
 use serde::{Deserialize, Serialize};
+use zson_sim::task::Outcome;
 
 /// Why a frame could not be encoded as JPEG.
 #[derive(Debug, thiserror::Error)]
@@ -312,9 +313,10 @@ pub struct EpisodeOutcome {
     /// Walked path length, metres.
     #[serde(default)]
     pub path_length: f32,
-    /// "success", "stopped_outside" or "step_limit".
+    /// How it ended; `None` where a producer did not say (written as `"success"`,
+    /// `"stopped_outside"` or `"step_limit"`).
     #[serde(default)]
-    pub outcome: String,
+    pub outcome: Option<Outcome>,
 }
 
 /// One whole episode: what every sink writes and every reader returns.

@@ -10,6 +10,7 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use zson_sim::task::Outcome;
 
 use polars::prelude::*;
 
@@ -160,7 +161,7 @@ pub fn to_frame(rows: &[EpisodeRow]) -> PolarsResult<DataFrame> {
         Column::new(
             "outcome".into(),
             rows.iter()
-                .map(|r| r.outcome.outcome.clone())
+                .map(|r| r.outcome.outcome.map(Outcome::name))
                 .collect::<Vec<_>>(),
         ),
     ];
@@ -631,7 +632,21 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
         u64s("num_steps")?,
         f32s("path_length")?,
     );
-    let outcome = text("outcome")?;
+    let outcome = text("outcome")?
+        .into_iter()
+        .map(|o| match o.as_deref() {
+            None | Some("") => Ok(None),
+            Some(name) => Outcome::from_name(name).map(Some).ok_or_else(|| {
+                PolarsError::ComputeError(
+                    format!(
+                        "column outcome: {name:?} is not an outcome (expected success, \
+                         stopped_outside or step_limit)"
+                    )
+                    .into(),
+                )
+            }),
+        })
+        .collect::<PolarsResult<Vec<Option<Outcome>>>>()?;
     let get = |v: &[Option<String>], i: usize| v[i].clone().unwrap_or_default();
     Ok((0..df.height())
         .map(|i| EpisodeRow {
@@ -659,7 +674,7 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
                 collisions: collisions[i] as u32,
                 num_steps: steps[i] as u32,
                 path_length: path[i],
-                outcome: get(&outcome, i),
+                outcome: outcome[i],
             },
         })
         .collect())

@@ -431,6 +431,52 @@ mod tests {
     }
 
     #[test]
+    fn steps_end_terminated_or_truncated_with_their_outcome() {
+        use crate::task::Outcome;
+        let geo = scene(0);
+        let mut env = Env::new(geo.clone(), AgentConfig::B, None);
+        let ep = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 7, 1.0).remove(0);
+        env.max_steps = 3;
+        // A turn: neither; STOP far from the goal: terminated, stopped outside.
+        env.reset(&ep).unwrap();
+        let r = env.step(Action::TurnLeft).unwrap();
+        assert!(!r.terminated && !r.truncated && !r.done() && r.outcome().is_none());
+        let r = env.step(Action::Stop).unwrap();
+        assert!(r.terminated && !r.truncated);
+        assert_eq!(r.outcome(), Some(Outcome::StoppedOutside));
+        // Three turns: truncated at the limit.
+        env.reset(&ep).unwrap();
+        for _ in 0..2 {
+            assert!(!env.step(Action::TurnLeft).unwrap().done());
+        }
+        let r = env.step(Action::TurnLeft).unwrap();
+        assert!(!r.terminated && r.truncated);
+        assert_eq!(r.outcome(), Some(Outcome::StepLimit));
+        // STOP outside on the last step: both, and the step limit is the outcome.
+        env.reset(&ep).unwrap();
+        env.step(Action::TurnLeft).unwrap();
+        env.step(Action::TurnLeft).unwrap();
+        let r = env.step(Action::Stop).unwrap();
+        assert!(r.terminated && r.truncated);
+        assert_eq!(r.outcome(), Some(Outcome::StepLimit));
+        // The oracle's STOP: success.
+        env.max_steps = 500;
+        env.reset(&ep).unwrap();
+        let r = loop {
+            let r = env.step(env.oracle_action()).unwrap();
+            if r.done() {
+                break r;
+            }
+        };
+        assert!(r.terminated && !r.truncated);
+        assert_eq!(r.outcome(), Some(Outcome::Success));
+        for o in Outcome::ALL {
+            assert_eq!(Outcome::from_name(o.name()), Some(o));
+            assert_eq!(serde_json::to_string(&o).unwrap(), format!("\"{o}\""));
+        }
+    }
+
+    #[test]
     fn oracle_succeeds_on_objectnav_and_imagenav() {
         let mut successes = 0;
         let mut spl_sum = 0.0;
@@ -445,7 +491,7 @@ mod tests {
                 env.reset(ep).unwrap();
                 loop {
                     let r = env.step(env.oracle_action()).unwrap();
-                    if r.done {
+                    if r.done() {
                         if !r.info.success {
                             eprintln!(
                                 "{} {} {}: d={} steps={} geo={} coll={}",
@@ -490,7 +536,7 @@ mod tests {
             let act = Action::from_id(1 + rng.below(3) as u8).unwrap();
             let r = env.step(act).unwrap();
             collisions = r.info.collisions;
-            if r.done {
+            if r.done() {
                 break;
             }
             assert!(r.info.distance_to_goal.is_finite());

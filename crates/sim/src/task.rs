@@ -175,17 +175,82 @@ pub struct StepInfo {
     pub reward_terms: RewardTerms,
 }
 
-/// The result of a step.
+/// How an episode ended.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// STOP within the success distance (and, for ImageNav's angle success, facing the goal).
+    Success,
+    /// STOP anywhere else.
+    StoppedOutside,
+    /// The step limit came first (also when STOP outside came on the last step).
+    StepLimit,
+}
+
+impl Outcome {
+    /// Every outcome.
+    pub const ALL: [Outcome; 3] = [
+        Outcome::Success,
+        Outcome::StoppedOutside,
+        Outcome::StepLimit,
+    ];
+
+    /// The name files use ("success", "stopped_outside", "step_limit").
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Success => "success",
+            Outcome::StoppedOutside => "stopped_outside",
+            Outcome::StepLimit => "step_limit",
+        }
+    }
+
+    /// The outcome a name names.
+    pub fn from_name(name: &str) -> Option<Outcome> {
+        Outcome::ALL.into_iter().find(|o| o.name() == name)
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The result of a step, as Gymnasium's `step` returns it.
 #[derive(Debug, Clone)]
 pub struct StepResult {
     /// The new observation.
     pub observation: Observation,
     /// The reward.
     pub reward: f32,
-    /// True when the episode has ended (STOP or the step limit).
-    pub done: bool,
+    /// The agent ended the episode (STOP).
+    pub terminated: bool,
+    /// The step limit ended it (whether or not the agent also called STOP).
+    pub truncated: bool,
     /// Metrics and diagnostics.
     pub info: StepInfo,
+}
+
+impl StepResult {
+    /// Whether the episode is over.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+
+    /// How the episode ended, once it has.
+    pub fn outcome(&self) -> Option<Outcome> {
+        if self.info.success {
+            Some(Outcome::Success)
+        } else if self.truncated {
+            Some(Outcome::StepLimit)
+        } else if self.terminated {
+            Some(Outcome::StoppedOutside)
+        } else {
+            None
+        }
+    }
 }
 
 /// Errors from using the environment.
@@ -472,7 +537,8 @@ impl Env {
         let stop = action == Action::Stop;
         let success = stop && distance <= success_distance;
         let angle_success = success && is_image && angle <= IMAGENAV_SUCCESS_ANGLE_DEG.to_radians();
-        let done = stop || num_steps >= self.max_steps;
+        let truncated = num_steps >= self.max_steps;
+        let done = stop || truncated;
         let terms = reward_kind.terms(&RewardInput {
             success,
             angle_success,
@@ -500,7 +566,8 @@ impl Env {
         Ok(StepResult {
             observation: obs,
             reward: terms.total(),
-            done,
+            terminated: stop,
+            truncated,
             info,
         })
     }

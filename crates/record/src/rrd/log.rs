@@ -10,7 +10,11 @@ use crate::schema::{EpisodeRecord, EpisodeStart, ImageData, REWARD_TERMS};
 pub fn recording_name(ep: &EpisodeRecord) -> String {
     format!(
         "{} · ep {} · {} · {} (spl {:.2})",
-        ep.start.scene_id, ep.start.episode_id, ep.start.goal, ep.outcome.outcome, ep.outcome.spl
+        ep.start.scene_id,
+        ep.start.episode_id,
+        ep.start.goal,
+        ep.outcome.outcome.map_or("", zson_sim::task::Outcome::name),
+        ep.outcome.spl
     )
 }
 
