@@ -25,7 +25,7 @@ use crate::segments;
 use crate::semnav::{START_TOKEN, SemNavNet, frames_tensor};
 use crate::vecenv::{VecEnv, VecEnvError};
 
-/// The actor's initial STOP bias for a fresh network: STOP starts at about 1% (e^-3 against
+/// The actor's initial STOP bias for a fresh network: STOP starts at about 1.6% (e^-3 against
 /// three zero logits) instead of 25%; see [`SemNavNet::set_action_bias`].
 pub const STOP_BIAS: f64 = -3.0;
 

@@ -93,7 +93,7 @@ impl SemNavConfig {
 
     /// The network `zson-train` trains on a CPU by default: the small CNN at 64×64, the goal
     /// and (EmbCLIP) observation embeddings projected to 128 with 3×3 patch similarities, the
-    /// paper's 2×512 LSTM. About 5.7 M parameters, a 22.6 MB checkpoint.
+    /// paper's 2×512 LSTM. About 5.7 M parameters, a 22.7 MB checkpoint.
     pub fn cpu(goal_dim: i64, goal_encoder: &str) -> Self {
         Self {
             image_size: 64,
