@@ -40,19 +40,6 @@ pub struct Comparison {
     pub metrics: Vec<Difference>,
 }
 
-fn metric(r: &EpisodeRow, m: &str) -> f64 {
-    let o = &r.outcome;
-    f64::from(match m {
-        "success" => o.success,
-        "spl" => o.spl,
-        "soft_spl" => o.soft_spl,
-        "distance_to_goal" => o.distance_to_goal,
-        "num_steps" => o.num_steps as f32,
-        "collisions.count" => o.collisions as f32,
-        _ => f32::NAN,
-    })
-}
-
 /// SplitMix64 bits for the sign flips.
 fn flips(seed: u64) -> impl FnMut() -> u64 {
     let mut s = seed ^ 0xF11F_5EED;
@@ -112,7 +99,7 @@ pub fn compare(a: &[EpisodeRow], b: &[EpisodeRow], seed: u64) -> Comparison {
         .map(|m| {
             let d: Vec<f64> = pairs
                 .iter()
-                .map(|(x, y)| metric(y, m) - metric(x, m))
+                .map(|(x, y)| y.outcome.metric(*m) - x.outcome.metric(*m))
                 .collect();
             Difference {
                 metric: m.to_string(),

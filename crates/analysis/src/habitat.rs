@@ -15,6 +15,7 @@
 //! What the file cannot give is named in [`HabitatRun::missing`] rather than silently filled.
 
 use std::path::Path;
+use zson_sim::metrics::Metric;
 
 use serde_json::Value;
 use zson_record::schema::EpisodeOutcome;
@@ -166,8 +167,9 @@ pub fn load_eval_metrics(path: &Path) -> Result<HabitatRun, HabitatError> {
             .and_then(Value::as_str)
             .map(zson_sim::dataset::scene_id_of_path)
             .ok_or_else(|| at("episode lacks scene_id"))?;
-        let success = num(metrics.get("success")).ok_or_else(|| at("metrics lack success"))?;
-        let spl = num(metrics.get("spl")).ok_or_else(|| at("metrics lack spl"))?;
+        let success =
+            num(metrics.get(Metric::Success.name())).ok_or_else(|| at("metrics lack success"))?;
+        let spl = num(metrics.get(Metric::Spl.name())).ok_or_else(|| at("metrics lack spl"))?;
         let traj = match ep.get("trajectory") {
             Some(Value::Array(t)) => Some(t),
             None | Some(Value::Null) => None,
@@ -216,7 +218,7 @@ pub fn load_eval_metrics(path: &Path) -> Result<HabitatRun, HabitatError> {
             .or_else(|| traj.map(|t| t.len() as f64 + 1.0))
             .unwrap_or(0.0);
         let soft_spl = num(metrics.get("softspl"))
-            .or_else(|| num(metrics.get("soft_spl")))
+            .or_else(|| num(metrics.get(Metric::SoftSpl.name())))
             .unwrap_or_else(|| {
                 missing.note("metrics softspl", "SoftSPL is NaN");
                 f64::NAN

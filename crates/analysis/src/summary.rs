@@ -6,16 +6,18 @@ use std::collections::BTreeMap;
 use polars::prelude::*;
 use serde::Serialize;
 
+use zson_sim::metrics::Metric;
+
 use crate::stats::{Estimate, bootstrap};
 
-/// The metrics summarised, under Habitat's names (columns of the episode table).
-pub const METRICS: [&str; 6] = [
-    "success",
-    "spl",
-    "soft_spl",
-    "distance_to_goal",
-    "num_steps",
-    "collisions.count",
+/// The metrics summarised (columns of the episode table).
+pub const METRICS: [Metric; 6] = [
+    Metric::Success,
+    Metric::Spl,
+    Metric::SoftSpl,
+    Metric::DistanceToGoal,
+    Metric::NumSteps,
+    Metric::Collisions,
 ];
 
 /// What a summary can be grouped by: columns, and `difficulty` (geodesic start distance in the
@@ -92,7 +94,7 @@ fn row(values: &BTreeMap<&str, Vec<f64>>, idx: &[usize], seed: u64) -> Row {
 pub fn summarize(df: &DataFrame, by: Option<&str>, seed: u64) -> PolarsResult<Summary> {
     let mut values = BTreeMap::new();
     for m in METRICS {
-        values.insert(m, column(df, m)?);
+        values.insert(m.name(), column(df, m.name())?);
     }
     let all: Vec<usize> = (0..df.height()).collect();
     let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
@@ -190,7 +192,7 @@ impl Summary {
     /// The summary in `format`.
     pub fn render(&self, format: Format) -> String {
         let head = self.by.as_deref().unwrap_or("group");
-        let n = |r: &Row| r.0.get("success").map_or(0, |e| e.n);
+        let n = |r: &Row| r.0.get(Metric::Success.name()).map_or(0, |e| e.n);
         match format {
             Format::Json => serde_json::to_string_pretty(self).unwrap_or_default(),
             Format::Csv => {
@@ -204,14 +206,7 @@ impl Summary {
             }
             Format::Table | Format::Markdown => {
                 let md = format == Format::Markdown;
-                let cols = [
-                    "SR (%)",
-                    "SPL",
-                    "SoftSPL",
-                    "dist_goal",
-                    "steps",
-                    "collisions",
-                ];
+                let cols = METRICS.map(Metric::label);
                 let mut s = String::new();
                 if md {
                     s.push_str(&format!("| {head} | n | {} |\n", cols.join(" | ")));
@@ -226,7 +221,10 @@ impl Summary {
                 for (g, r) in self.rows() {
                     let cells: Vec<String> = METRICS
                         .iter()
-                        .map(|m| r.0.get(*m).map_or("-".into(), |e| cell(e, *m == "success")))
+                        .map(|m| {
+                            r.0.get(m.name())
+                                .map_or("-".into(), |e| cell(e, m.is_rate()))
+                        })
                         .collect();
                     if md {
                         s.push_str(&format!("| {g} | {} | {} |\n", n(r), cells.join(" | ")));

@@ -2,6 +2,7 @@
 //! every sink (rerun, MCAP, parquet) and by analysis.
 
 use serde::{Deserialize, Serialize};
+use zson_sim::metrics::Metric;
 use zson_sim::task::Outcome;
 
 /// Why a frame could not be encoded as JPEG.
@@ -319,6 +320,23 @@ pub struct EpisodeOutcome {
     pub outcome: Option<Outcome>,
 }
 
+impl EpisodeOutcome {
+    /// The value of `metric` (exact for every field: f32 and u32 both fit an f64).
+    pub fn metric(&self, metric: Metric) -> f64 {
+        match metric {
+            Metric::Success => f64::from(self.success),
+            Metric::AngleSuccess => f64::from(self.angle_success),
+            Metric::Spl => f64::from(self.spl),
+            Metric::SoftSpl => f64::from(self.soft_spl),
+            Metric::DistanceToGoal => f64::from(self.distance_to_goal),
+            Metric::AngleToGoal => f64::from(self.angle_to_goal),
+            Metric::Collisions => f64::from(self.collisions),
+            Metric::NumSteps => f64::from(self.num_steps),
+            Metric::PathLength => f64::from(self.path_length),
+        }
+    }
+}
+
 /// One whole episode: what every sink writes and every reader returns.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeRecord {
@@ -340,6 +358,17 @@ impl EpisodeRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_metric_is_an_outcome_field_under_its_name() {
+        // The file names (serde's) are Metric's, and metric() reads the field of that name.
+        let o = crate::fixture::episode("s", 1, 3).outcome;
+        let json = serde_json::to_value(&o).unwrap();
+        for m in Metric::ALL {
+            let v = json[m.name()].as_f64();
+            assert_eq!(v, Some(o.metric(m)), "{m}: {json}");
+        }
+    }
 
     #[test]
     fn an_unreachable_goal_round_trips_through_json() {

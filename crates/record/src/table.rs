@@ -10,6 +10,7 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use zson_sim::metrics::Metric;
 use zson_sim::task::Outcome;
 
 use polars::prelude::*;
@@ -125,8 +126,6 @@ pub const COLUMNS: [&str; 22] = [
 pub fn to_frame(rows: &[EpisodeRow]) -> PolarsResult<DataFrame> {
     let s = |f: fn(&EpisodeRow) -> String| rows.iter().map(f).collect::<Vec<_>>();
     let o = |f: fn(&EpisodeRow) -> Option<String>| rows.iter().map(f).collect::<Vec<_>>();
-    let x = |f: fn(&EpisodeOutcome) -> f32| rows.iter().map(|r| f(&r.outcome)).collect::<Vec<_>>();
-    let n = |f: fn(&EpisodeOutcome) -> u32| rows.iter().map(|r| f(&r.outcome)).collect::<Vec<_>>();
     let cols = [
         Column::new(
             "run_index".into(),
@@ -149,23 +148,26 @@ pub fn to_frame(rows: &[EpisodeRow]) -> PolarsResult<DataFrame> {
             "geodesic_distance".into(),
             rows.iter().map(|r| r.geodesic_distance).collect::<Vec<_>>(),
         ),
-        Column::new("success".into(), x(|o| o.success)),
-        Column::new("angle_success".into(), x(|o| o.angle_success)),
-        Column::new("spl".into(), x(|o| o.spl)),
-        Column::new("soft_spl".into(), x(|o| o.soft_spl)),
-        Column::new("distance_to_goal".into(), x(|o| o.distance_to_goal)),
-        Column::new("angle_to_goal".into(), x(|o| o.angle_to_goal)),
-        Column::new("collisions.count".into(), n(|o| o.collisions)),
-        Column::new("num_steps".into(), n(|o| o.num_steps)),
-        Column::new("path_length".into(), x(|o| o.path_length)),
-        Column::new(
-            "outcome".into(),
-            rows.iter()
-                .map(|r| r.outcome.outcome.map(Outcome::name))
-                .collect::<Vec<_>>(),
-        ),
     ];
-    DataFrame::new_infer_height(cols.to_vec())
+    // The metrics, one column each in Metric::ALL's order: counts as u32, the rest as f32.
+    let metrics = Metric::ALL.map(|m| {
+        let name = m.name().into();
+        if m.is_count() {
+            let v: Vec<u32> = rows.iter().map(|r| r.outcome.metric(m) as u32).collect();
+            Column::new(name, v)
+        } else {
+            let v: Vec<f32> = rows.iter().map(|r| r.outcome.metric(m) as f32).collect();
+            Column::new(name, v)
+        }
+    });
+    let outcome = [Column::new(
+        "outcome".into(),
+        rows.iter()
+            .map(|r| r.outcome.outcome.map(Outcome::name))
+            .collect::<Vec<_>>(),
+    )];
+    let all: Vec<Column> = cols.into_iter().chain(metrics).chain(outcome).collect();
+    DataFrame::new_infer_height(all)
 }
 
 /// Writes the table of `rows` atomically: a temporary file beside `path`, then a rename.
@@ -683,6 +685,15 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_metric_columns_are_the_metrics_in_order() {
+        let names: Vec<&str> = Metric::ALL.iter().map(|m| m.name()).collect();
+        assert_eq!(&COLUMNS[12..21], names.as_slice());
+        let df = to_frame(&[EpisodeRow::of(&crate::fixture::episode("s", 1, 3), 0)]).unwrap();
+        let cols: Vec<&str> = df.get_column_names().iter().map(|c| c.as_str()).collect();
+        assert_eq!(cols, COLUMNS);
+    }
     use crate::fixture;
 
     #[test]

@@ -1,24 +1,95 @@
-//! The per-episode metrics, under Habitat's names. This module is the one definition of SPL and
-//! SoftSPL that zson uses (analysis recomputes nothing differently).
+//! The per-episode metrics, under Habitat's names ([`Metric`]). This module is the one definition
+//! of SPL and SoftSPL that zson uses (analysis recomputes nothing differently).
 
-/// Habitat's metric names, as written to every file.
-pub mod names {
+/// An episode metric, under Habitat's name: the one list the episode table, the MCAP schema,
+/// the analysis and the programs take their metrics from. The formulas of the two that are not
+/// read off the episode directly are [`spl`] and [`soft_spl`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Metric {
     /// 1 when STOP was called inside the success area.
-    pub const SUCCESS: &str = "success";
-    /// Success weighted by path length.
-    pub const SPL: &str = "spl";
-    /// Progress weighted by path length.
-    pub const SOFT_SPL: &str = "soft_spl";
-    /// Geodesic distance to the goal at the end.
-    pub const DISTANCE_TO_GOAL: &str = "distance_to_goal";
-    /// Number of collisions.
-    pub const COLLISIONS: &str = "collisions.count";
-    /// Number of actions taken.
-    pub const NUM_STEPS: &str = "num_steps";
+    Success,
     /// ImageNav: success with the heading within the angle threshold.
-    pub const ANGLE_SUCCESS: &str = "angle_success";
+    AngleSuccess,
+    /// Success weighted by path length ([`spl`]).
+    Spl,
+    /// Progress weighted by path length ([`soft_spl`]).
+    SoftSpl,
+    /// Geodesic distance to the goal at the end, metres.
+    DistanceToGoal,
     /// ImageNav: angle between agent and goal headings at the end, radians.
-    pub const ANGLE_TO_GOAL: &str = "angle_to_goal";
+    AngleToGoal,
+    /// Number of collisions.
+    Collisions,
+    /// Number of actions taken.
+    NumSteps,
+    /// Walked path length, metres.
+    PathLength,
+}
+
+impl Metric {
+    /// Every metric, in the episode table's column order.
+    pub const ALL: [Metric; 9] = [
+        Metric::Success,
+        Metric::AngleSuccess,
+        Metric::Spl,
+        Metric::SoftSpl,
+        Metric::DistanceToGoal,
+        Metric::AngleToGoal,
+        Metric::Collisions,
+        Metric::NumSteps,
+        Metric::PathLength,
+    ];
+
+    /// Habitat's name, as every file writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::Success => "success",
+            Metric::AngleSuccess => "angle_success",
+            Metric::Spl => "spl",
+            Metric::SoftSpl => "soft_spl",
+            Metric::DistanceToGoal => "distance_to_goal",
+            Metric::AngleToGoal => "angle_to_goal",
+            Metric::Collisions => "collisions.count",
+            Metric::NumSteps => "num_steps",
+            Metric::PathLength => "path_length",
+        }
+    }
+
+    /// The metric a name names.
+    pub fn from_name(name: &str) -> Option<Metric> {
+        Metric::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// Whether the metric counts (integer columns), rather than measures.
+    pub fn is_count(self) -> bool {
+        matches!(self, Metric::Collisions | Metric::NumSteps)
+    }
+
+    /// The column head tables print ("SR (%)" for success, shown as a percentage).
+    pub fn label(self) -> &'static str {
+        match self {
+            Metric::Success => "SR (%)",
+            Metric::AngleSuccess => "angle SR (%)",
+            Metric::Spl => "SPL",
+            Metric::SoftSpl => "SoftSPL",
+            Metric::DistanceToGoal => "dist_goal",
+            Metric::AngleToGoal => "angle_goal",
+            Metric::Collisions => "collisions",
+            Metric::NumSteps => "steps",
+            Metric::PathLength => "path",
+        }
+    }
+
+    /// Whether tables show it as a percentage.
+    pub fn is_rate(self) -> bool {
+        matches!(self, Metric::Success | Metric::AngleSuccess)
+    }
+}
+
+impl std::fmt::Display for Metric {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// SPL = S · l / max(l, p), with `shortest` the geodesic start distance l and `path` the walked

@@ -190,3 +190,21 @@ pub(super) fn channel_schema(topic: &str) -> Option<(String, String, Vec<u8>, &'
         _ => None,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zson_sim::metrics::Metric;
+
+    #[test]
+    fn the_episode_schema_names_every_metric() {
+        let schema: serde_json::Value = serde_json::from_str(EPISODE_SCHEMA).unwrap();
+        let text = schema.to_string();
+        for m in Metric::ALL {
+            assert!(
+                text.contains(&format!("\"{}\"", m.name())),
+                "{m} not in the schema"
+            );
+        }
+    }
+}
