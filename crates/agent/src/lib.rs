@@ -1,5 +1,37 @@
 //! zson-agent: navigation agents on tch (libtorch) — goal encoders, the SemanticNav policy, PPO
-//! training and the baselines — behind one `Policy` trait that the evaluation loop drives.
+//! training and the baselines — behind one [`policy::Policy`] trait that the evaluation loop
+//! drives. [`registry`] builds every agent and goal encoder by the name the programs take.
+//!
+//! The random agent for a few steps of an episode:
+//!
+//! ```
+//! use std::sync::Arc;
+//! use zson_agent::registry::{self, AgentParts};
+//! use zson_sim::category::Category;
+//! use zson_sim::config::AgentConfig;
+//! use zson_sim::episodes::objectnav_episodes;
+//! use zson_sim::generator::{SceneGenerator, Split};
+//! use zson_sim::geometry::SceneGeometry;
+//! use zson_sim::task::Env;
+//!
+//! let geo = Arc::new(SceneGeometry::new(SceneGenerator::new().split_scene(Split::Val, 0)?)?);
+//! let mut env = Env::new(geo.clone(), AgentConfig::B, None);
+//! let episode = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 0, 1.0).remove(0);
+//! let parts = AgentParts { encoder: None, checkpoint: None, argmax: false };
+//! let mut agent = registry::agent("random", parts)?;
+//! agent.reset(&episode, 7);
+//! let mut obs = env.reset(&episode)?;
+//! for _ in 0..5 {
+//!     let decision = agent.act(&obs, &env);
+//!     assert_eq!(decision.probs, Some([0.25; 4]));
+//!     let step = env.step(decision.action)?;
+//!     if step.done() {
+//!         break;
+//!     }
+//!     obs = step.observation;
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod adam;
 pub mod augment;

@@ -3,6 +3,24 @@
 //!
 //! It also knows where the project's Python tools live ([`tools`]), so that programs can say how to
 //! open what they wrote and tests can check files with the formats' own readers.
+//!
+//! An episode to MCAP and back:
+//!
+//! ```
+//! use zson_record::mcap::{McapWriter, read_episodes};
+//!
+//! let dir = tempfile::tempdir()?;
+//! let path = dir.path().join("run.mcap");
+//! let episode = zson_record::fixture::episode("synth/val/0", 0, 5);
+//! let mut mcap = McapWriter::create(&path)?;
+//! mcap.write(&episode)?;
+//! mcap.finish()?;
+//! let back = read_episodes(&path, Default::default())?;
+//! assert_eq!(back.len(), 1);
+//! assert_eq!(back[0].steps.len(), episode.steps.len());
+//! assert_eq!(back[0].outcome, episode.outcome);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod mcap;
 pub mod rrd;

@@ -8,6 +8,33 @@
 //!
 //! Conventions follow Habitat: right-handed, +y up, heading 0 looks along −z; positions `[x, y, z]`
 //! in metres; a floor point `[x, z]` is a [`geom::Vec2`] whose `y` holds z.
+//!
+//! An ObjectNav episode in a validation house, walked by the shortest-path oracle:
+//!
+//! ```
+//! use std::sync::Arc;
+//! use zson_sim::category::Category;
+//! use zson_sim::config::AgentConfig;
+//! use zson_sim::episodes::objectnav_episodes;
+//! use zson_sim::generator::{SceneGenerator, Split};
+//! use zson_sim::geometry::SceneGeometry;
+//! use zson_sim::task::{Env, Outcome};
+//!
+//! let house = SceneGenerator::new().split_scene(Split::Val, 0)?;
+//! let geo = Arc::new(SceneGeometry::new(house)?);
+//! let mut env = Env::new(geo.clone(), AgentConfig::B, None);
+//! let episode = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 0, 1.0).remove(0);
+//! env.reset(&episode)?;
+//! let last = loop {
+//!     let step = env.step(env.oracle_action())?;
+//!     if step.done() {
+//!         break step;
+//!     }
+//! };
+//! assert_eq!(last.outcome(), Some(Outcome::Success));
+//! assert!(last.info.spl > 0.5);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod category;
 pub mod config;

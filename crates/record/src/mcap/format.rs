@@ -197,6 +197,32 @@ mod tests {
     use zson_sim::metrics::Metric;
 
     #[test]
+    fn the_step_schema_has_every_step_field_and_no_other() {
+        // The /step message is the StepRecord's JSON (images go on their own topics) with the
+        // scene id: a field added to StepRecord without the schema, or the other way, fails here.
+        let schema: serde_json::Value = serde_json::from_str(STEP_SCHEMA).unwrap();
+        let declared: std::collections::BTreeSet<String> = schema["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        let step = &crate::fixture::episode("s", 1, 2).steps[1];
+        let mut written: std::collections::BTreeSet<String> = serde_json::to_value(step)
+            .unwrap()
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        written.insert("scene_id".into());
+        assert_eq!(declared, written);
+        for r in schema["required"].as_array().unwrap() {
+            assert!(declared.contains(r.as_str().unwrap()), "{r}");
+        }
+    }
+
+    #[test]
     fn the_episode_schema_names_every_metric() {
         let schema: serde_json::Value = serde_json::from_str(EPISODE_SCHEMA).unwrap();
         let text = schema.to_string();
