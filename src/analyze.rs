@@ -17,6 +17,7 @@ use zson_analysis::triage;
 use zson_record::mcap::{McapEpisodes, ReadOptions};
 use zson_record::rrd::RrdWriter;
 use zson_record::schema::EpisodeRecord;
+use zson_record::sink::EpisodeSink;
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::generator::Split;
@@ -325,11 +326,13 @@ pub fn mcap_to_rrd(mcaps: &[PathBuf], out: &Path) -> Result<usize> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("--out {}", out.display()))?;
     }
-    let mut w = RrdWriter::create(&tmp, crate::eval::APPLICATION_ID)
-        .with_context(|| format!("--out {}", out.display()))?;
+    let mut w: Box<dyn EpisodeSink> = Box::new(
+        RrdWriter::create(&tmp, crate::eval::APPLICATION_ID)
+            .with_context(|| format!("--out {}", out.display()))?,
+    );
     let mut n = 0u64;
     let written = for_each_episode(mcaps, true, |_, ep| {
-        w.write(&ep, n)?;
+        w.write_episode(&ep, n)?;
         n += 1;
         Ok(())
     })

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use zson_record::mcap::McapWriter;
 use zson_record::rrd::{EncodedStores, RrdEncoder, RrdWriter};
 use zson_record::schema::{EpisodeOutcome, EpisodeRecord};
+use zson_record::sink::EpisodeSink;
 use zson_record::table::{EpisodeRow, TableWriter};
 
 /// The files of a run, written in episode order.
@@ -156,21 +157,25 @@ impl Sinks {
         if let (Some(w), Some(e)) = (&mut self.rrd, encoded.rrd) {
             w.append_encoded(e)?;
         }
-        if let Some(w) = &mut self.mcap {
-            w.write(ep)?;
-        }
-        if let Some(w) = &mut self.table {
-            w.push(EpisodeRow::of(ep, run_index as u64))?;
+        // The .rrd takes the encoding made on the worker; the others go through EpisodeSink.
+        let rest: [Option<&mut dyn EpisodeSink>; 2] = [
+            self.mcap.as_mut().map(|w| w as &mut dyn EpisodeSink),
+            self.table.as_mut().map(|w| w as &mut dyn EpisodeSink),
+        ];
+        for w in rest.into_iter().flatten() {
+            w.write_episode(ep, run_index as u64)?;
         }
         Ok(())
     }
 
-    /// Closes the recordings (footers and indexes).
+    /// Closes the files (footers and indexes).
     pub fn finish(self) -> Result<()> {
-        if let Some(w) = self.rrd {
-            w.finish()?;
-        }
-        if let Some(w) = self.mcap {
+        let all: [Option<Box<dyn EpisodeSink>>; 3] = [
+            self.rrd.map(|w| Box::new(w) as Box<dyn EpisodeSink>),
+            self.mcap.map(|w| Box::new(w) as Box<dyn EpisodeSink>),
+            self.table.map(|w| Box::new(w) as Box<dyn EpisodeSink>),
+        ];
+        for w in all.into_iter().flatten() {
             w.finish()?;
         }
         Ok(())

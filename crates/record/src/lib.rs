@@ -25,6 +25,7 @@
 pub mod mcap;
 pub mod rrd;
 pub mod schema;
+pub mod sink;
 pub mod table;
 pub mod tools;
 

@@ -364,6 +364,11 @@ impl McapWriter {
         self.house = Some(scene_id.to_string());
     }
 
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Ends the chunk in progress and flushes (after copied episodes).
     pub fn flush(&mut self) -> Result<(), McapError> {
         self.writer.flush().map_err(|e| self.mcap_err(e))

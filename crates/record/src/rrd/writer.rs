@@ -234,6 +234,11 @@ impl RrdWriter {
         self.append_encoded(encoded)
     }
 
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// The encoder of this writer's episodes, for other threads.
     pub fn encoder(&self) -> RrdEncoder {
         RrdEncoder {
