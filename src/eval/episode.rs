@@ -276,7 +276,10 @@ impl Worker<'_> {
         let mut steps = vec![step_record(ep, &obs, &info, None, opts)?];
         steps[0].goal_similarity = goal_sim(&obs)?;
         let (last, ended) = loop {
-            let decision = self.agent.act(&obs, env);
+            let decision = self
+                .agent
+                .act(&obs, env)
+                .with_context(|| format!("{} ep {}", ep.scene_id, ep.episode_id))?;
             let r = env.step(decision.action)?;
             let mut rec = step_record(
                 ep,

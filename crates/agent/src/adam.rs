@@ -139,7 +139,11 @@ impl Adam {
 
     /// Restores moments saved by [`Adam::state`] after `steps` updates; names every variable
     /// whose moment is missing or has another shape.
-    pub fn load_state(&mut self, named: &[(String, Tensor)], steps: i64) -> Result<(), String> {
+    pub fn load_state(
+        &mut self,
+        named: &[(String, Tensor)],
+        steps: i64,
+    ) -> Result<(), AdamStateError> {
         let find = |key: &str| named.iter().find(|(n, _)| n == key).map(|(_, t)| t);
         let mut bad = Vec::new();
         tch::no_grad(|| {
@@ -158,15 +162,19 @@ impl Adam {
             }
         });
         if !bad.is_empty() {
-            return Err(format!(
-                "optimizer state lacks or mis-shapes {} variable(s): {}",
-                bad.len(),
-                bad.join(", ")
-            ));
+            return Err(AdamStateError { variables: bad });
         }
         self.steps = steps;
         Ok(())
     }
+}
+
+/// Saved optimizer state that does not fit the network.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("optimizer state lacks or mis-shapes {} variable(s): {}", .variables.len(), .variables.join(", "))]
+pub struct AdamStateError {
+    /// The variables whose moments are missing or have another shape.
+    pub variables: Vec<String>,
 }
 
 #[cfg(test)]
@@ -231,7 +239,12 @@ mod tests {
         assert_eq!(other.steps, 1);
         assert!(other.state()[0].1.equal(&saved[0].1));
         let err = other.load_state(&saved[..1], 1).unwrap_err();
-        assert!(err.contains("w"), "{err}");
+        assert!(err.variables.contains(&"w".to_string()), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("optimizer state lacks or mis-shapes"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -1,26 +1,51 @@
 //! zson's one-file formats (checkpoints, goal caches): an 8-byte magic, a `u32` format version,
 //! a `u64` length and that many bytes of JSON header, then the body. One definition for both.
 
+/// What is wrong with a file's framing.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// The file does not start with the magic.
+    #[error("no {0} header")]
+    NoHeader(String),
+    /// Another format version.
+    #[error("format {found}, this build reads {expected}")]
+    Format {
+        /// The file's version.
+        found: u32,
+        /// The version this build reads.
+        expected: u32,
+    },
+    /// The header's length does not fit.
+    #[error("header too long")]
+    HeaderTooLong,
+    /// The file ends inside its header.
+    #[error("truncated header")]
+    Truncated,
+}
+
 /// Splits a file's bytes into its JSON header and body, checking the magic and the version.
 pub fn split<'a>(
     bytes: &'a [u8],
     magic: &[u8; 8],
     format: u32,
-) -> Result<(&'a [u8], &'a [u8]), String> {
-    let name = String::from_utf8_lossy(magic);
+) -> Result<(&'a [u8], &'a [u8]), FrameError> {
     if bytes.len() < 20 || &bytes[..8] != magic {
-        return Err(format!("no {name} header"));
+        return Err(FrameError::NoHeader(
+            String::from_utf8_lossy(magic).into_owned(),
+        ));
     }
     let found = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
     if found != format {
-        return Err(format!("format {found}, this build reads {format}"));
+        return Err(FrameError::Format {
+            found,
+            expected: format,
+        });
     }
     let mut len = [0u8; 8];
     len.copy_from_slice(&bytes[12..20]);
-    let len =
-        usize::try_from(u64::from_le_bytes(len)).map_err(|_| "header too long".to_string())?;
-    let end = 20usize.checked_add(len).ok_or("header too long")?;
-    let json = bytes.get(20..end).ok_or("truncated header")?;
+    let len = usize::try_from(u64::from_le_bytes(len)).map_err(|_| FrameError::HeaderTooLong)?;
+    let end = 20usize.checked_add(len).ok_or(FrameError::HeaderTooLong)?;
+    let json = bytes.get(20..end).ok_or(FrameError::Truncated)?;
     Ok((json, &bytes[end..]))
 }
 
@@ -44,20 +69,20 @@ mod tests {
         file.extend_from_slice(b"body");
         let (json, body) = split(&file, b"ZSONTEST", 3).unwrap();
         assert_eq!((json, body), (&br#"{"a":1}"#[..], &b"body"[..]));
-        assert!(
-            split(&file, b"ZSONTEST", 4)
-                .unwrap_err()
-                .contains("format 3")
+        let e = split(&file, b"ZSONTEST", 4).unwrap_err();
+        assert_eq!(
+            e,
+            FrameError::Format {
+                found: 3,
+                expected: 4
+            }
         );
-        assert!(
-            split(&file, b"OTHERMAG", 3)
-                .unwrap_err()
-                .contains("no OTHERMAG")
-        );
-        assert!(
-            split(&file[..22], b"ZSONTEST", 3)
-                .unwrap_err()
-                .contains("truncated")
+        assert_eq!(e.to_string(), "format 3, this build reads 4");
+        let e = split(&file, b"OTHERMAG", 3).unwrap_err();
+        assert_eq!(e.to_string(), "no OTHERMAG header");
+        assert_eq!(
+            split(&file[..22], b"ZSONTEST", 3).unwrap_err(),
+            FrameError::Truncated
         );
     }
 }

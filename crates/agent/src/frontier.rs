@@ -16,8 +16,8 @@ use zson_sim::render::{Frame, Outputs};
 use zson_sim::task::{Env, Episode, Goal, Observation};
 
 use crate::concept::{ConceptEncoder, ConceptParams};
-use crate::encoder::{GoalEncoder, View, patch_similarities};
-use crate::policy::{Decision, Policy};
+use crate::encoder::{EncoderError, GoalEncoder, View, patch_similarities};
+use crate::policy::{Decision, Policy, PolicyError};
 
 /// The frontier agent's parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -286,19 +286,27 @@ impl FrontierPolicy {
     }
 
     /// Localises the goal in this view: the best patch above the threshold, projected.
-    fn localise(&self, frame: &Frame, pos: Vec2, heading: f32, env: &Env) -> Option<Vec2> {
-        let goal = self.goal.as_ref()?;
+    fn localise(
+        &self,
+        frame: &Frame,
+        pos: Vec2,
+        heading: f32,
+        env: &Env,
+    ) -> Result<Option<Vec2>, EncoderError> {
+        let Some(goal) = self.goal.as_ref() else {
+            return Ok(None);
+        };
         let (w, h) = (frame.width, frame.height);
         let k = self.params.patches.max(1);
         let (pw, ph) = (w / k, h / k);
         if pw == 0 || ph == 0 || frame.depth.len() != w * h {
-            return None;
+            return Ok(None);
         }
         let view = View {
             frame,
             geometry: env.geometry(),
         };
-        let sims = patch_similarities(self.encoder.as_ref(), view, goal, k).ok()?;
+        let sims = patch_similarities(self.encoder.as_ref(), view, goal, k)?;
         let mut best: Option<(f32, usize, usize)> = None;
         for (i, &s) in sims.iter().enumerate() {
             let (px, py) = (i % k, i / k);
@@ -306,16 +314,18 @@ impl FrontierPolicy {
                 best = Some((s, px * pw + pw / 2, py * ph + ph / 2));
             }
         }
-        let (_, u, v) = best?;
+        let Some((_, u, v)) = best else {
+            return Ok(None);
+        };
         let z = frame.depth[v * w + u];
         if !z.is_finite() {
-            return None;
+            return Ok(None);
         }
         let cam = &env.config().camera;
         let lateral = (u as f32 + 0.5 - cam.principal().0) / cam.focal();
         let fwd = heading_forward(heading);
         let right = Vec2::new(-fwd.y, fwd.x);
-        Some(pos + (fwd + right * lateral) * z)
+        Ok(Some(pos + (fwd + right * lateral) * z))
     }
 
     /// One step towards `goal_cell` along the searched path, or None when unreachable.
@@ -383,7 +393,7 @@ impl Policy for FrontierPolicy {
         };
     }
 
-    fn act(&mut self, obs: &Observation, env: &Env) -> Decision {
+    fn act(&mut self, obs: &Observation, env: &Env) -> Result<Decision, PolicyError> {
         let pos = Vec2::new(obs.position[0], obs.position[2]);
         let heading = quaternion_heading(obs.rotation);
         // A forward move that did not move the agent hit something: mark it.
@@ -395,15 +405,15 @@ impl Policy for FrontierPolicy {
         }
         self.integrate(&obs.frame, pos, heading, env);
         if self.target.is_none() {
-            self.target = self.localise(&obs.frame, pos, heading, env);
+            self.target = self.localise(&obs.frame, pos, heading, env)?;
         }
         let action = self.choose(pos, heading, env);
         self.last = Some((pos, action));
-        Decision {
+        Ok(Decision {
             action,
             probs: None,
             value: None,
-        }
+        })
     }
 }
 
@@ -641,6 +651,40 @@ mod tests {
         (q.x - x).abs() < 1e-4 && (q.y - z).abs() < 1e-4
     }
 
+    /// An encoder whose model always fails.
+    struct Broken;
+
+    impl GoalEncoder for Broken {
+        fn name(&self) -> String {
+            "broken".into()
+        }
+
+        fn dim(&self) -> usize {
+            2
+        }
+
+        fn embed_view(&self, _view: View<'_>) -> Result<Vec<f32>, EncoderError> {
+            Err(EncoderError::Model("out of memory".into()))
+        }
+
+        fn embed_text(&self, _text: &str) -> Result<Vec<f32>, EncoderError> {
+            Ok(vec![1.0, 0.0])
+        }
+    }
+
+    #[test]
+    fn an_encoder_failure_is_an_error_not_a_goal_unseen() {
+        let env = env();
+        let cam = env.config().camera;
+        let frame = frame_with(cam.width, cam.height, &[(2, 1, 160, 2.0)]);
+        let mut p = FrontierPolicy::new(FrontierParams::default(), Box::new(Broken));
+        p.goal = Some(vec![1.0, 0.0]);
+        let e = p
+            .localise(&frame, Vec2::new(1.0, 1.0), 0.0, &env)
+            .unwrap_err();
+        assert!(e.to_string().contains("out of memory"), "{e}");
+    }
+
     #[test]
     fn localise_projects_the_best_patch_centre_along_its_ray_at_its_depth() {
         let env = env();
@@ -660,35 +704,35 @@ mod tests {
         let lateral = (532.5 - cam.principal().0) / cam.focal();
         assert!((lateral - 0.547411).abs() < 1e-5, "{lateral}");
         // Heading 0: forward (0, -1), right (1, 0): pos + 2 * (lateral, -1) = (2.094822, -1).
-        let q = p.localise(&frame, pos, 0.0, &env).unwrap();
+        let q = p.localise(&frame, pos, 0.0, &env).unwrap().unwrap();
         assert!(near(q, 2.094822, -1.0), "{q:?}");
         // Heading π/2: forward (-1, 0), right (0, -1): pos + 2 * (-1, -lateral) = (-1, -0.094822).
-        let q = p.localise(&frame, pos, FRAC_PI_2, &env).unwrap();
+        let q = p.localise(&frame, pos, FRAC_PI_2, &env).unwrap().unwrap();
         assert!(near(q, -1.0, -0.094822), "{q:?}");
 
         // The threshold is inclusive: at exactly the best similarity (1) it still localises.
         p.params.threshold = 1.0;
-        let q = p.localise(&frame, pos, 0.0, &env).unwrap();
+        let q = p.localise(&frame, pos, 0.0, &env).unwrap().unwrap();
         assert!(near(q, 2.094822, -1.0), "{q:?}");
         // Above the best similarity: nothing.
         p.params.threshold = 1.5;
-        assert_eq!(p.localise(&frame, pos, 0.0, &env), None);
+        assert_eq!(p.localise(&frame, pos, 0.0, &env).unwrap(), None);
 
         // With only the 60% patch: it wins at the default threshold. Its centre pixel is
         // u = 106, v = 80 at depth 5: lateral = (106.5 - 320) / 388.191 = -0.549987, so at
         // heading 0: pos + 5 * (lateral, -1) = (1 - 2.749935, -4) = (-1.749935, -4).
         let frame = frame_with(w, h, &[(0, 0, 96, 5.0)]);
         p.params.threshold = 0.25;
-        let q = p.localise(&frame, pos, 0.0, &env).unwrap();
+        let q = p.localise(&frame, pos, 0.0, &env).unwrap().unwrap();
         assert!(near(q, -1.749935, -4.0), "{q:?}");
         // Its similarity 0.832 is under a threshold of 0.9.
         p.params.threshold = 0.9;
-        assert_eq!(p.localise(&frame, pos, 0.0, &env), None);
+        assert_eq!(p.localise(&frame, pos, 0.0, &env).unwrap(), None);
 
         // No goal embedding (an image goal): nothing.
         p.params.threshold = 0.25;
         p.goal = None;
-        assert_eq!(p.localise(&frame, pos, 0.0, &env), None);
+        assert_eq!(p.localise(&frame, pos, 0.0, &env).unwrap(), None);
     }
 
     #[test]

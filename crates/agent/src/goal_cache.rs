@@ -250,7 +250,8 @@ impl GoalCache {
                 path: path.to_path_buf(),
                 source,
             })?;
-        let (json, body) = crate::framed::split(&bytes, MAGIC, FORMAT).map_err(bad)?;
+        let (json, body) =
+            crate::framed::split(&bytes, MAGIC, FORMAT).map_err(|e| bad(e.to_string()))?;
         let header: Header =
             serde_json::from_slice(json).map_err(|e| bad(format!("header: {e}")))?;
         let want = header.keys.len() * header.headings * header.dim * 4;

@@ -22,7 +22,7 @@
 //! agent.reset(&episode, 7);
 //! let mut obs = env.reset(&episode)?;
 //! for _ in 0..5 {
-//!     let decision = agent.act(&obs, &env);
+//!     let decision = agent.act(&obs, &env)?;
 //!     assert_eq!(decision.probs, Some([0.25; 4]));
 //!     let step = env.step(decision.action)?;
 //!     if step.done() {

@@ -2,6 +2,8 @@
 //! uniform random agent and the shortest-path oracle.
 
 use zson_sim::motion::Action;
+
+use crate::encoder::EncoderError;
 use zson_sim::render::Outputs;
 use zson_sim::rng::Rng;
 use zson_sim::task::{Env, Episode, Observation};
@@ -26,7 +28,8 @@ pub trait Policy: Send {
     fn reset(&mut self, episode: &Episode, seed: u64);
     /// Chooses an action. `env` gives privileged access (only the oracle uses it; others read
     /// the camera and body configuration and, for the concept encoder, the semantic table).
-    fn act(&mut self, observation: &Observation, env: &Env) -> Decision;
+    /// An error (the goal encoder or the network failing) ends the run: no action is made up.
+    fn act(&mut self, observation: &Observation, env: &Env) -> Result<Decision, PolicyError>;
     /// The sensors the policy needs rendered, besides what the recorders ask for.
     fn outputs(&self) -> Outputs {
         Outputs {
@@ -35,6 +38,17 @@ pub trait Policy: Send {
             semantic: false,
         }
     }
+}
+
+/// Why a policy could not choose an action.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    /// The goal encoder failed on the goal or the view.
+    #[error(transparent)]
+    Encoder(#[from] EncoderError),
+    /// The network's output could not be read.
+    #[error("the policy network failed: {0}")]
+    Model(String),
 }
 
 /// Uniform over the four actions.
@@ -58,13 +72,13 @@ impl Policy for RandomPolicy {
         self.rng = Rng::new(seed);
     }
 
-    fn act(&mut self, _observation: &Observation, _env: &Env) -> Decision {
+    fn act(&mut self, _observation: &Observation, _env: &Env) -> Result<Decision, PolicyError> {
         let id = self.rng.below(Action::COUNT) as u8;
-        Decision {
+        Ok(Decision {
             action: Action::from_id(id).unwrap_or(Action::Stop),
             probs: Some([0.25; 4]),
             value: None,
-        }
+        })
     }
 }
 
@@ -79,12 +93,12 @@ impl Policy for OraclePolicy {
 
     fn reset(&mut self, _episode: &Episode, _seed: u64) {}
 
-    fn act(&mut self, _observation: &Observation, env: &Env) -> Decision {
-        Decision {
+    fn act(&mut self, _observation: &Observation, env: &Env) -> Result<Decision, PolicyError> {
+        Ok(Decision {
             action: env.oracle_action(),
             probs: None,
             value: None,
-        }
+        })
     }
 }
 
@@ -123,9 +137,13 @@ mod tests {
         let obs = Observation::default();
         let mut p = RandomPolicy::default();
         p.reset(&ep, 9);
-        let a: Vec<Action> = (0..400).map(|_| p.act(&obs, &env).action).collect();
+        let a: Vec<Action> = (0..400)
+            .map(|_| p.act(&obs, &env).unwrap().action)
+            .collect();
         p.reset(&ep, 9);
-        let b: Vec<Action> = (0..400).map(|_| p.act(&obs, &env).action).collect();
+        let b: Vec<Action> = (0..400)
+            .map(|_| p.act(&obs, &env).unwrap().action)
+            .collect();
         assert_eq!(a, b);
         for act in Action::ALL {
             let n = a.iter().filter(|x| **x == act).count();

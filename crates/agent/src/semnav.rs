@@ -22,8 +22,8 @@ use zson_sim::render::{Frame, Outputs};
 use zson_sim::rng::Rng;
 use zson_sim::task::{Env, Episode, Observation};
 
-use crate::encoder::{GoalEncoder, View, embed_goal, observation_features};
-use crate::policy::{Decision, Policy};
+use crate::encoder::{EncoderError, GoalEncoder, View, embed_goal, observation_features};
+use crate::policy::{Decision, Policy, PolicyError};
 
 /// The visual encoders of the design.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -573,7 +573,8 @@ pub fn load_checkpoint(
             path: path.to_path_buf(),
             source,
         })?;
-    let (json, weights) = crate::framed::split(&bytes, MAGIC, FORMAT).map_err(|e| bad(&e))?;
+    let (json, weights) =
+        crate::framed::split(&bytes, MAGIC, FORMAT).map_err(|e| bad(&e.to_string()))?;
     let config: SemNavConfig =
         serde_json::from_slice(json).map_err(|e| bad(&format!("configuration: {e}")))?;
     let mut vs = nn::VarStore::new(device);
@@ -693,17 +694,18 @@ impl SemNavPolicy {
         }
     }
 
-    fn goal_embedding(&self, env: &Env) -> Vec<f32> {
+    /// The episode's goal embedding (`None` before `reset`).
+    fn goal_embedding(&self, env: &Env) -> Result<Option<Vec<f32>>, EncoderError> {
         let Some(ep) = &self.episode else {
-            return vec![0.0; self.net.config.goal_dim as usize];
+            return Ok(None);
         };
-        embed_goal(
+        let g = embed_goal(
             self.encoder.as_ref(),
             &ep.goal,
             env.geometry(),
             &env.config().camera,
-        )
-        .unwrap_or_else(|_| vec![0.0; self.net.config.goal_dim as usize])
+        )?;
+        Ok(Some(g))
     }
 }
 
@@ -733,9 +735,11 @@ impl Policy for SemNavPolicy {
         self.rng = Rng::new(seed);
     }
 
-    fn act(&mut self, obs: &Observation, env: &Env) -> Decision {
-        if self.goal.is_none() {
-            self.goal_vec = self.goal_embedding(env);
+    fn act(&mut self, obs: &Observation, env: &Env) -> Result<Decision, PolicyError> {
+        if self.goal.is_none()
+            && let Some(g) = self.goal_embedding(env)?
+        {
+            self.goal_vec = g;
             self.goal = Some(
                 Tensor::from_slice(&self.goal_vec)
                     .view([1, -1])
@@ -743,11 +747,7 @@ impl Policy for SemNavPolicy {
             );
         }
         let (Some(goal), Some(state)) = (&self.goal, &self.state) else {
-            return Decision {
-                action: Action::Stop,
-                probs: None,
-                value: None,
-            };
+            return Err(PolicyError::Model("act before reset".into()));
         };
         let x = observation_tensor(&obs.frame, self.net.config.image_size, self.device);
         let prev = Tensor::from_slice(&[self.prev]).to_device(self.device);
@@ -761,15 +761,15 @@ impl Policy for SemNavPolicy {
                 },
                 &self.goal_vec,
                 c.patches as usize,
-            )
-            .unwrap_or_else(|_| vec![0.0; c.obs_width() as usize]);
+            )?;
             Some(Tensor::from_slice(&e).view([1, -1]).to_device(self.device))
         } else {
             None
         };
         let out = tch::no_grad(|| self.net.step(&x, goal, &prev, obs_emb.as_ref(), state));
         let probs_t = out.logits.softmax(-1, Kind::Float).to_device(Device::Cpu);
-        let p: Vec<f32> = Vec::<f32>::try_from(probs_t.flatten(0, -1)).unwrap_or_default();
+        let p: Vec<f32> = Vec::<f32>::try_from(probs_t.flatten(0, -1))
+            .map_err(|e| PolicyError::Model(e.to_string()))?;
         let mut probs = [0.25f32; 4];
         for (d, s) in probs.iter_mut().zip(&p) {
             *d = *s;
@@ -782,13 +782,17 @@ impl Policy for SemNavPolicy {
             // Sampled from the policy with the episode's own generator: deterministic.
             crate::policy::sample_index(probs, self.rng.f32())
         };
+        let value = out
+            .value
+            .f_double_value(&[0])
+            .map_err(|e| PolicyError::Model(e.to_string()))?;
         self.prev = id as i64;
         self.state = Some(out.state);
-        Decision {
+        Ok(Decision {
             action: Action::from_id(id as u8).unwrap_or(Action::Stop),
             probs: Some(probs),
-            value: Some(out.value.double_value(&[0]) as f32),
-        }
+            value: Some(value as f32),
+        })
     }
 }
 
@@ -1018,7 +1022,7 @@ mod tests {
             let mut obs = env.reset(&ep).unwrap();
             let mut actions = Vec::new();
             for _ in 0..20 {
-                let d = p.act(&obs, env);
+                let d = p.act(&obs, env).unwrap();
                 let probs = d.probs.unwrap();
                 assert!((probs.iter().sum::<f32>() - 1.0).abs() < 1e-4);
                 assert!(d.value.is_some());

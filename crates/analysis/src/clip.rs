@@ -43,19 +43,44 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// Why an alignment cannot be computed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AlignmentError {
+    /// No text embedding was given.
+    #[error("no text embeddings")]
+    NoTexts,
+    /// An embedding of another dimension than the first text's.
+    #[error("{category}: a {got}-d embedding among {want}-d ones")]
+    Dimension {
+        /// Its category.
+        category: String,
+        /// Its dimension.
+        got: usize,
+        /// The first text's.
+        want: usize,
+    },
+    /// A category with a text but no image.
+    #[error("no images of category {0}")]
+    NoImages(String),
+}
+
 /// The alignment of `texts` (category, embedding; one per category) with `images` (category,
 /// embedding). Embeddings are L2-normalised, as every zson goal encoder gives them. Errors name
 /// what is missing: a category without images, or mismatched dimensions.
 pub fn alignment(
     texts: &[(String, Vec<f32>)],
     images: &[(String, Vec<f32>)],
-) -> Result<Alignment, String> {
+) -> Result<Alignment, AlignmentError> {
     if texts.is_empty() {
-        return Err("no text embeddings".into());
+        return Err(AlignmentError::NoTexts);
     }
     let dim = texts[0].1.len();
     if let Some((c, e)) = texts.iter().chain(images).find(|(_, e)| e.len() != dim) {
-        return Err(format!("{c}: a {}-d embedding among {dim}-d ones", e.len()));
+        return Err(AlignmentError::Dimension {
+            category: c.clone(),
+            got: e.len(),
+            want: dim,
+        });
     }
     let categories: Vec<String> = texts.iter().map(|(c, _)| c.clone()).collect();
     let mut by_cat: Vec<Vec<&[f32]>> = vec![Vec::new(); categories.len()];
@@ -65,7 +90,7 @@ pub fn alignment(
         }
     }
     if let Some(i) = by_cat.iter().position(Vec::is_empty) {
-        return Err(format!("no images of category {}", categories[i]));
+        return Err(AlignmentError::NoImages(categories[i].clone()));
     }
     let n = categories.len();
     let matrix: Vec<Vec<f32>> = texts
@@ -351,7 +376,8 @@ mod tests {
         assert!(a.confusions.is_empty());
         assert!(a.table().contains("top-1 100.0%"));
         let err = alignment(&texts, &images[..1]).unwrap_err();
-        assert!(err.contains("no images of category b"), "{err}");
+        assert_eq!(err, AlignmentError::NoImages("b".into()));
+        assert_eq!(err.to_string(), "no images of category b");
     }
 
     #[test]
