@@ -13,6 +13,7 @@ use zson_sim::episodes::{category_text, view_points};
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geom::{Vec2, heading_of};
 use zson_sim::geometry::SceneGeometry;
+use zson_sim::geometry::SemanticLabels;
 use zson_sim::nav::NavGrid;
 use zson_sim::render::{Frame, Outputs, Renderer};
 
@@ -50,7 +51,7 @@ pub fn alignment_set(
             renderer.render(&geo, &config.camera, p, heading, Outputs::ALL, &mut frame);
             let e = encoder.embed_view(View {
                 frame: &frame,
-                geometry: &geo,
+                labels: SemanticLabels::of(&geo),
             })?;
             images.push((obj.category.name().to_string(), e));
         }

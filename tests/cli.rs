@@ -81,6 +81,12 @@ fn oracle_objectnav_run_records_and_succeeds() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
             .unwrap();
     assert_eq!(summary["episodes"], 3);
+    // The run says its inputs were privileged, and why.
+    assert_eq!(
+        summary["privileged"],
+        serde_json::json!(["the oracle plans on the simulator's map"])
+    );
+    assert!(t.contains("inputs: PRIVILEGED: the oracle"), "{t}");
     assert_eq!(
         summary["overall"]["success"], 1.0,
         "the oracle always succeeds: {summary}"
@@ -162,6 +168,11 @@ fn random_agent_at_configuration_a_imagenav() {
     assert_eq!(summary["config"], "A");
     assert_eq!(summary["task"], "imagenav");
     assert_eq!(summary["episodes"], 2);
+    assert_eq!(
+        summary["privileged"],
+        serde_json::json!([]),
+        "a random agent's inputs"
+    );
     verify_rrd(&rrd);
     // The table holds the two episodes, each within the step limit, and the summary's success
     // rate is their mean.

@@ -14,6 +14,7 @@ use zson_sim::config::AgentConfig;
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geom::Vec2;
 use zson_sim::geometry::SceneGeometry;
+use zson_sim::geometry::SemanticLabels;
 use zson_sim::render::{Frame, Outputs, Renderer};
 
 const MAKE: &str = r#"
@@ -85,7 +86,7 @@ fn a_torchscript_clip_embeds_views_and_texts() {
     let v = enc
         .embed_view(View {
             frame: &frame,
-            geometry: &geo,
+            labels: SemanticLabels::of(&geo),
         })
         .unwrap();
     assert_eq!(v.len(), 8);
@@ -99,7 +100,7 @@ fn a_torchscript_clip_embeds_views_and_texts() {
     assert!(
         enc.embed_view(View {
             frame: &no_rgb,
-            geometry: &geo
+            labels: SemanticLabels::of(&geo),
         })
         .is_err()
     );
@@ -182,7 +183,7 @@ fn zson_eval_records_clip_embeddings_and_similarities() {
         let v = enc
             .embed_view(View {
                 frame: &frame,
-                geometry: &geo,
+                labels: SemanticLabels::of(&geo),
             })
             .unwrap();
         let want = similarity(&v, &goal);

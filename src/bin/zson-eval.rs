@@ -423,9 +423,15 @@ fn run(args: &Args) -> Result<()> {
         opts.config.name,
         opts.seed
     );
+    let privileged = opts.privileged();
+    if privileged.is_empty() {
+        println!("inputs: not privileged (a real robot's)\n");
+    } else {
+        println!("inputs: PRIVILEGED: {}\n", privileged.join("; "));
+    }
     print!("{}", summary.table());
     let json = serde_json::json!({
-        "agent": opts.agent_label(), "checkpoint": opts.semnav_checkpoint(), "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
+        "agent": opts.agent_label(), "privileged": privileged, "checkpoint": opts.semnav_checkpoint(), "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
         "seed": opts.seed, "shard": opts.shard.map(|(k, n)| format!("{k}/{n}")), "episodes": results.len(), "overall": summary.overall, "by_category": summary.by_category,
     });
     let tmp = summary_path.with_extension("json.tmp");

@@ -5,13 +5,14 @@ use super::plan::Planned;
 use anyhow::{Context, Result};
 use std::sync::Arc;
 use zson_agent::encoder::{GoalEncoder, View, embed_goal, goal_view, similarity};
-use zson_agent::policy::{self, Policy};
+use zson_agent::policy::{self, Body, GoalSpec, Policy};
 use zson_record::schema::{
     CameraInfo, EpisodeOutcome, EpisodeRecord, EpisodeStart, ImageData, SceneBox, StepRecord,
 };
 use zson_sim::dataset::load_scene;
 use zson_sim::generator::SceneGenerator;
 use zson_sim::geom::{Vec2, heading_quaternion};
+use zson_sim::geometry::SemanticLabels;
 use zson_sim::geometry::{SceneGeometry, Surface};
 use zson_sim::map::{MapStyle, TopDownMap};
 use zson_sim::render::{Frame, Outputs};
@@ -175,7 +176,6 @@ impl Worker<'_> {
         let opts = self.opts;
         let ep = &p.episode;
         let key = format!("{}/{}", ep.scene_id, ep.episode_id);
-        self.agent.reset(ep, seed_for(opts.seed, &key));
         let agent_name = self.agent.name().to_string();
         let images = opts.records_images();
         let needs = self.agent.outputs();
@@ -185,20 +185,33 @@ impl Worker<'_> {
         let mut obs = env.reset(ep)?;
         let cam = opts.config.camera;
         let encoder = self.encoder;
+        // The goal as the task gives it to the agent: the object's name, or the goal image.
+        let goal_frame = match &ep.goal {
+            Goal::Image { position, heading } => Some(goal_view(&geo, &cam, *position, *heading)),
+            Goal::Object(_) => None,
+        };
+        let text = ep.goal_text();
+        let spec = match &goal_frame {
+            Some(frame) => GoalSpec::Image(frame),
+            None => GoalSpec::Text(&text),
+        };
+        self.agent
+            .reset(spec, &Body::of(env), seed_for(opts.seed, &key))
+            .with_context(|| format!("{} ep {}", ep.scene_id, ep.episode_id))?;
         let (goal_position, goal_rotation, goal_image, goal_embedding) = match &ep.goal {
             Goal::Image { position, heading } => {
                 // The goal image the agent is given: the view from the goal pose.
-                let view = goal_view(&geo, &cam, *position, *heading);
+                let view = goal_frame.as_ref().context("the goal view")?;
                 let embedding = encoder
                     .map(|e| {
                         e.embed_view(View {
-                            frame: &view,
-                            geometry: &geo,
+                            frame: view,
+                            labels: SemanticLabels::of(&geo),
                         })
                     })
                     .transpose()?;
                 let img = if images {
-                    Some(encode_rgb(&view, opts)?)
+                    Some(encode_rgb(view, opts)?)
                 } else {
                     None
                 };
@@ -222,7 +235,7 @@ impl Worker<'_> {
                 (Some(e), Some(g)) => {
                     let v = e.embed_view(View {
                         frame: &obs.frame,
-                        geometry: &geo,
+                        labels: SemanticLabels::of(&geo),
                     })?;
                     Ok(Some(similarity(&v, g)))
                 }
@@ -276,9 +289,10 @@ impl Worker<'_> {
         let mut steps = vec![step_record(ep, &obs, &info, None, opts)?];
         steps[0].goal_similarity = goal_sim(&obs)?;
         let (last, ended) = loop {
+            let sim = self.agent.privileged().then_some(&*env);
             let decision = self
                 .agent
-                .act(&obs, env)
+                .act(&obs, &Body::of(env), sim)
                 .with_context(|| format!("{} ep {}", ep.scene_id, ep.episode_id))?;
             let r = env.step(decision.action)?;
             let mut rec = step_record(

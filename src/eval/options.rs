@@ -74,6 +74,13 @@ impl EvalOptions {
         }
     }
 
+    /// Why the run's inputs are privileged (empty: a real robot's), by
+    /// [`zson_agent::registry::privileged_inputs`].
+    pub fn privileged(&self) -> Vec<&'static str> {
+        let encoder = self.goal_encoder.as_deref().unwrap_or("concept");
+        zson_agent::registry::privileged_inputs(&self.agent, encoder)
+    }
+
     /// The checkpoint `semnav` runs: the one given, else the shipped one; `None` for other
     /// agents.
     pub fn semnav_checkpoint(&self) -> Option<PathBuf> {

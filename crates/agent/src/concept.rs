@@ -320,7 +320,7 @@ impl GoalEncoder for ConceptEncoder {
                 what: "semantic pixels",
             });
         }
-        let geo = view.geometry;
+        let labels = view.labels;
         let mut shown: Vec<(Meaning, f32)> = Vec::new();
         // Rooms in id order (a map that keeps it): several rooms of one kind sum their areas,
         // and a sum of three in hash order differed from run to run in its last bit (found as
@@ -328,7 +328,7 @@ impl GoalEncoder for ConceptEncoder {
         let mut rooms: BTreeMap<u16, f32> = BTreeMap::new();
         let mut objects: HashMap<Category, f32> = HashMap::new();
         for (id, fraction) in frame.coverage() {
-            let Some(info) = geo.semantic_info(id) else {
+            let Some(info) = labels.info(id) else {
                 continue;
             };
             match info.kind {
@@ -347,10 +347,10 @@ impl GoalEncoder for ConceptEncoder {
         shown.extend(objects.into_iter().map(|(c, a)| (Meaning::Object(c), a)));
         let mut kinds: Vec<(RoomType, f32)> = Vec::new();
         for (r, area) in rooms {
-            if let Some(room) = geo.scene.rooms.get(r as usize) {
-                match kinds.iter_mut().find(|(k, _)| *k == room.kind) {
+            if let Some(kind) = labels.room_type(r) {
+                match kinds.iter_mut().find(|(k, _)| *k == kind) {
                     Some((_, a)) => *a += area,
-                    None => kinds.push((room.kind, area)),
+                    None => kinds.push((kind, area)),
                 }
             }
         }
@@ -393,6 +393,7 @@ mod tests {
     use zson_sim::generator::{SceneGenerator, Split};
     use zson_sim::geom::{Vec2, heading_of};
     use zson_sim::geometry::SceneGeometry;
+    use zson_sim::geometry::SemanticLabels;
     use zson_sim::nav::NavGrid;
     use zson_sim::render::{Frame, Outputs, Renderer};
     use zson_sim::task::Goal;
@@ -641,7 +642,7 @@ mod tests {
         };
         let view = View {
             frame: &frame,
-            geometry: &geo,
+            labels: SemanticLabels::of(&geo),
         };
         let first = e.embed_view(view).unwrap();
         // Each call's hash maps get fresh random keys, so while rooms were kept in one this
@@ -649,7 +650,7 @@ mod tests {
         for _ in 0..64 {
             let again = e.embed_view(View {
                 frame: &frame,
-                geometry: &geo,
+                labels: SemanticLabels::of(&geo),
             });
             assert!(
                 again
@@ -689,7 +690,7 @@ mod tests {
             let v = e
                 .embed_view(View {
                     frame: &frame,
-                    geometry: &geo,
+                    labels: SemanticLabels::of(&geo),
                 })
                 .unwrap();
             let own = similarity(&v, &text(&e, g.category.name()));
@@ -710,7 +711,7 @@ mod tests {
         assert!(
             e.embed_view(View {
                 frame: &empty,
-                geometry: &geo
+                labels: SemanticLabels::of(&geo),
             })
             .is_err()
         );

@@ -3,18 +3,18 @@
 
 use zson_sim::config::CameraSpec;
 use zson_sim::geom::Vec2;
-use zson_sim::geometry::SceneGeometry;
+use zson_sim::geometry::{SceneGeometry, SemanticLabels};
 use zson_sim::render::{Frame, Outputs, Renderer};
 use zson_sim::task::Goal;
 
 /// What an encoder sees of a view: the rendered frame (RGB for CLIP; the semantic pixels for the
-/// concept encoder) and the house it was rendered in (to name what the semantic ids stand for).
+/// concept encoder) and what its semantic ids stand for.
 #[derive(Clone, Copy)]
 pub struct View<'a> {
     /// The frame.
     pub frame: &'a Frame,
-    /// The house.
-    pub geometry: &'a SceneGeometry,
+    /// The labels of the frame's semantic ids.
+    pub labels: SemanticLabels<'a>,
 }
 
 /// Errors of the goal encoders.
@@ -71,7 +71,7 @@ pub fn embed_goal(
         Goal::Object(g) => encoder.embed_text(&g.text),
         Goal::Image { position, heading } => encoder.embed_view(View {
             frame: &goal_view(geo, cam, *position, *heading),
-            geometry: geo,
+            labels: SemanticLabels::of(geo),
         }),
     }
 }
@@ -93,7 +93,7 @@ pub fn patch_similarities(
             let patch = sub_frame(frame, px * pw, py * ph, pw, ph);
             let v = encoder.embed_view(View {
                 frame: &patch,
-                geometry: view.geometry,
+                labels: view.labels,
             })?;
             out.push(similarity(&v, goal));
         }

@@ -13,11 +13,11 @@ use std::collections::VecDeque;
 use zson_sim::geom::{Vec2, heading_forward, heading_of, quaternion_heading};
 use zson_sim::motion::Action;
 use zson_sim::render::{Frame, Outputs};
-use zson_sim::task::{Env, Episode, Goal, Observation};
+use zson_sim::task::{Env, Observation};
 
 use crate::concept::{ConceptEncoder, ConceptParams};
 use crate::encoder::{EncoderError, GoalEncoder, View, patch_similarities};
-use crate::policy::{Decision, Policy, PolicyError};
+use crate::policy::{Body, Decision, GoalSpec, Policy, PolicyError};
 
 /// The frontier agent's parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -76,6 +76,8 @@ pub struct FrontierPolicy {
     map: Vec<u8>,
     n: usize,
     origin: Vec2,
+    /// Where the episode started (set by the first observation).
+    start: Option<Vec2>,
     last: Option<(Vec2, Action)>,
 }
 
@@ -110,6 +112,7 @@ impl FrontierPolicy {
             map: vec![UNKNOWN; n * n],
             n,
             origin: Vec2::ZERO,
+            start: None,
             last: None,
         }
     }
@@ -143,8 +146,8 @@ impl FrontierPolicy {
     }
 
     /// Projects the depth image into the map from pose (`pos`, `heading`).
-    fn integrate(&mut self, frame: &Frame, pos: Vec2, heading: f32, env: &Env) {
-        let cfg = env.config();
+    fn integrate(&mut self, frame: &Frame, pos: Vec2, heading: f32, body: &Body) {
+        let cfg = body.config;
         let cam = &cfg.camera;
         let (w, h) = (frame.width, frame.height);
         if frame.depth.len() != w * h || w == 0 {
@@ -184,8 +187,8 @@ impl FrontierPolicy {
     }
 
     /// Cells the agent's body may occupy: free, and clear of obstacles by its radius.
-    fn traversable(&self, env: &Env) -> Vec<bool> {
-        let r = ((env.config().radius + self.params.margin) / self.params.cell).ceil() as isize;
+    fn traversable(&self, body: &Body) -> Vec<bool> {
+        let r = ((body.config.radius + self.params.margin) / self.params.cell).ceil() as isize;
         let n = self.n as isize;
         let mut ok: Vec<bool> = self.map.iter().map(|&c| c == FREE).collect();
         for (i, &c) in self.map.iter().enumerate() {
@@ -291,7 +294,7 @@ impl FrontierPolicy {
         frame: &Frame,
         pos: Vec2,
         heading: f32,
-        env: &Env,
+        body: &Body,
     ) -> Result<Option<Vec2>, EncoderError> {
         let Some(goal) = self.goal.as_ref() else {
             return Ok(None);
@@ -304,7 +307,7 @@ impl FrontierPolicy {
         }
         let view = View {
             frame,
-            geometry: env.geometry(),
+            labels: body.labels,
         };
         let sims = patch_similarities(self.encoder.as_ref(), view, goal, k)?;
         let mut best: Option<(f32, usize, usize)> = None;
@@ -321,7 +324,7 @@ impl FrontierPolicy {
         if !z.is_finite() {
             return Ok(None);
         }
-        let cam = &env.config().camera;
+        let cam = &body.config.camera;
         let lateral = (u as f32 + 0.5 - cam.principal().0) / cam.focal();
         let fwd = heading_forward(heading);
         let right = Vec2::new(-fwd.y, fwd.x);
@@ -378,36 +381,52 @@ impl Policy for FrontierPolicy {
         }
     }
 
-    fn reset(&mut self, episode: &Episode, _seed: u64) {
-        let start = Vec2::from(episode.start_position);
-        self.origin = start - Vec2::splat(self.params.map_size * 0.5);
+    fn reset(
+        &mut self,
+        goal: GoalSpec<'_>,
+        _body: &Body<'_>,
+        _seed: u64,
+    ) -> Result<(), PolicyError> {
+        self.start = None;
         self.map.iter_mut().for_each(|c| *c = UNKNOWN);
         self.target = None;
         self.last = None;
         // 360° in 30° turns.
         self.spin_left = 12;
-        self.goal = match &episode.goal {
-            Goal::Object(g) => self.encoder.embed_text(&g.text).ok(),
-            // Image goals would need the goal view; the baseline is for object goals.
-            Goal::Image { .. } => None,
+        self.goal = match goal {
+            GoalSpec::Text(text) => Some(self.encoder.embed_text(text)?),
+            // The baseline localises object goals; an image goal leaves it exploring.
+            GoalSpec::Image(_) => None,
         };
+        Ok(())
     }
 
-    fn act(&mut self, obs: &Observation, env: &Env) -> Result<Decision, PolicyError> {
+    fn act(
+        &mut self,
+        obs: &Observation,
+        body: &Body<'_>,
+        _sim: Option<&Env>,
+    ) -> Result<Decision, PolicyError> {
+        if self.start.is_none() {
+            // The map is centred on where the agent starts (its odometry's origin).
+            let start = Vec2::new(obs.position[0], obs.position[2]);
+            self.origin = start - Vec2::splat(self.params.map_size * 0.5);
+            self.start = Some(start);
+        }
         let pos = Vec2::new(obs.position[0], obs.position[2]);
         let heading = quaternion_heading(obs.rotation);
         // A forward move that did not move the agent hit something: mark it.
         if let Some((prev, Action::MoveForward)) = self.last
             && (pos - prev).length() < 0.01
         {
-            let ahead = pos + heading_forward(heading) * (env.config().radius + 0.1);
+            let ahead = pos + heading_forward(heading) * (body.config.radius + 0.1);
             self.mark(ahead, OCCUPIED);
         }
-        self.integrate(&obs.frame, pos, heading, env);
+        self.integrate(&obs.frame, pos, heading, body);
         if self.target.is_none() {
-            self.target = self.localise(&obs.frame, pos, heading, env)?;
+            self.target = self.localise(&obs.frame, pos, heading, body)?;
         }
-        let action = self.choose(pos, heading, env);
+        let action = self.choose(pos, heading, body);
         self.last = Some((pos, action));
         Ok(Decision {
             action,
@@ -418,7 +437,7 @@ impl Policy for FrontierPolicy {
 }
 
 impl FrontierPolicy {
-    fn choose(&mut self, pos: Vec2, heading: f32, env: &Env) -> Action {
+    fn choose(&mut self, pos: Vec2, heading: f32, body: &Body) -> Action {
         if let Some(t) = self.target
             && (t - pos).length() <= self.params.stop_distance
         {
@@ -431,7 +450,7 @@ impl FrontierPolicy {
         let Some(start) = self.cell_of(pos) else {
             return Action::Stop;
         };
-        let mut ok = self.traversable(env);
+        let mut ok = self.traversable(body);
         // The agent stands where it stands, whatever the map says about its cell.
         ok[start] = true;
         let (parent, dist) = self.search(start, &ok);
@@ -494,7 +513,7 @@ mod tests {
             depth: vec![2.0; cam.width * cam.height],
             ..Default::default()
         };
-        p.integrate(&frame, start, 0.0, &env);
+        p.integrate(&frame, start, 0.0, &Body::of(&env));
         let at = |d: f32| p.map[p.cell_of(start + heading_forward(0.0) * d).unwrap()];
         assert_eq!(at(2.0), OCCUPIED);
         assert_eq!(at(1.0), FREE);
@@ -610,7 +629,7 @@ mod tests {
         p.map[at(5, 10)] = UNKNOWN;
         let start = at(5, 8);
         // No obstacles: traversable is exactly the free cells.
-        let ok = p.traversable(&env);
+        let ok = p.traversable(&Body::of(&env));
         assert_eq!(ok.iter().filter(|&&o| o).count(), N * N - 7);
         let (_, dist) = p.search(start, &ok);
         // Straight up or down column 5: the small cluster's (5,9) is 1 step, the near one's (5,6)
@@ -635,14 +654,14 @@ mod tests {
         for x in 4..=6 {
             p.map[at(x, 5)] = FREE;
         }
-        let ok = p.traversable(&env);
+        let ok = p.traversable(&Body::of(&env));
         let (_, dist) = p.search(start, &ok);
         assert_eq!(dist[at(5, 2)], 6);
         assert_eq!(p.frontier(&ok, &dist), Some(29));
 
         // With nothing unknown there is no frontier at all.
         p.map.iter_mut().for_each(|c| *c = FREE);
-        let ok = p.traversable(&env);
+        let ok = p.traversable(&Body::of(&env));
         let (_, dist) = p.search(start, &ok);
         assert_eq!(p.frontier(&ok, &dist), None);
     }
@@ -680,7 +699,7 @@ mod tests {
         let mut p = FrontierPolicy::new(FrontierParams::default(), Box::new(Broken));
         p.goal = Some(vec![1.0, 0.0]);
         let e = p
-            .localise(&frame, Vec2::new(1.0, 1.0), 0.0, &env)
+            .localise(&frame, Vec2::new(1.0, 1.0), 0.0, &Body::of(&env))
             .unwrap_err();
         assert!(e.to_string().contains("out of memory"), "{e}");
     }
@@ -704,35 +723,47 @@ mod tests {
         let lateral = (532.5 - cam.principal().0) / cam.focal();
         assert!((lateral - 0.547411).abs() < 1e-5, "{lateral}");
         // Heading 0: forward (0, -1), right (1, 0): pos + 2 * (lateral, -1) = (2.094822, -1).
-        let q = p.localise(&frame, pos, 0.0, &env).unwrap().unwrap();
+        let q = p
+            .localise(&frame, pos, 0.0, &Body::of(&env))
+            .unwrap()
+            .unwrap();
         assert!(near(q, 2.094822, -1.0), "{q:?}");
         // Heading π/2: forward (-1, 0), right (0, -1): pos + 2 * (-1, -lateral) = (-1, -0.094822).
-        let q = p.localise(&frame, pos, FRAC_PI_2, &env).unwrap().unwrap();
+        let q = p
+            .localise(&frame, pos, FRAC_PI_2, &Body::of(&env))
+            .unwrap()
+            .unwrap();
         assert!(near(q, -1.0, -0.094822), "{q:?}");
 
         // The threshold is inclusive: at exactly the best similarity (1) it still localises.
         p.params.threshold = 1.0;
-        let q = p.localise(&frame, pos, 0.0, &env).unwrap().unwrap();
+        let q = p
+            .localise(&frame, pos, 0.0, &Body::of(&env))
+            .unwrap()
+            .unwrap();
         assert!(near(q, 2.094822, -1.0), "{q:?}");
         // Above the best similarity: nothing.
         p.params.threshold = 1.5;
-        assert_eq!(p.localise(&frame, pos, 0.0, &env).unwrap(), None);
+        assert_eq!(p.localise(&frame, pos, 0.0, &Body::of(&env)).unwrap(), None);
 
         // With only the 60% patch: it wins at the default threshold. Its centre pixel is
         // u = 106, v = 80 at depth 5: lateral = (106.5 - 320) / 388.191 = -0.549987, so at
         // heading 0: pos + 5 * (lateral, -1) = (1 - 2.749935, -4) = (-1.749935, -4).
         let frame = frame_with(w, h, &[(0, 0, 96, 5.0)]);
         p.params.threshold = 0.25;
-        let q = p.localise(&frame, pos, 0.0, &env).unwrap().unwrap();
+        let q = p
+            .localise(&frame, pos, 0.0, &Body::of(&env))
+            .unwrap()
+            .unwrap();
         assert!(near(q, -1.749935, -4.0), "{q:?}");
         // Its similarity 0.832 is under a threshold of 0.9.
         p.params.threshold = 0.9;
-        assert_eq!(p.localise(&frame, pos, 0.0, &env).unwrap(), None);
+        assert_eq!(p.localise(&frame, pos, 0.0, &Body::of(&env)).unwrap(), None);
 
         // No goal embedding (an image goal): nothing.
         p.params.threshold = 0.25;
         p.goal = None;
-        assert_eq!(p.localise(&frame, pos, 0.0, &env).unwrap(), None);
+        assert_eq!(p.localise(&frame, pos, 0.0, &Body::of(&env)).unwrap(), None);
     }
 
     #[test]
@@ -743,11 +774,11 @@ mod tests {
         // The centre of cell (5, 8); the target 0.5 m ahead, within stop_distance 0.8.
         let pos = Vec2::new(2.75, 4.25);
         p.target = Some(Vec2::new(2.75, 3.75));
-        assert_eq!(p.choose(pos, 0.0, &env), Action::Stop);
+        assert_eq!(p.choose(pos, 0.0, &Body::of(&env)), Action::Stop);
         assert_eq!(p.spin_left, 5);
         // 0.9 m away it is not there yet: the spin goes on, one turn fewer to go.
         p.target = Some(Vec2::new(2.75, 3.35));
-        assert_eq!(p.choose(pos, 0.0, &env), Action::TurnLeft);
+        assert_eq!(p.choose(pos, 0.0, &Body::of(&env)), Action::TurnLeft);
         assert_eq!(p.spin_left, 4);
     }
 
@@ -761,10 +792,10 @@ mod tests {
         let pos = Vec2::new(2.75, 4.25);
         let t = Vec2::new(2.75, 1.25);
         p.target = Some(t);
-        assert_eq!(p.choose(pos, 0.0, &env), Action::MoveForward);
+        assert_eq!(p.choose(pos, 0.0, &Body::of(&env)), Action::MoveForward);
         // Facing -x (heading π/2) the waypoint is 90° to the right; facing +x, 90° to the left.
-        assert_eq!(p.choose(pos, FRAC_PI_2, &env), Action::TurnRight);
-        assert_eq!(p.choose(pos, -FRAC_PI_2, &env), Action::TurnLeft);
+        assert_eq!(p.choose(pos, FRAC_PI_2, &Body::of(&env)), Action::TurnRight);
+        assert_eq!(p.choose(pos, -FRAC_PI_2, &Body::of(&env)), Action::TurnLeft);
         // The target is kept.
         assert_eq!(p.target(), Some(t));
     }
@@ -778,7 +809,7 @@ mod tests {
         for x in 0..N {
             p.map[at(x, 4)] = OCCUPIED;
         }
-        let ok = p.traversable(&env);
+        let ok = p.traversable(&Body::of(&env));
         assert!(!ok[at(5, 3)] && !ok[at(5, 4)] && !ok[at(5, 5)]);
         assert!(ok[at(5, 2)] && ok[at(5, 6)]);
         // At the centre of (5, 6), (2.75, 3.25), with the target at the centre of (5, 1),
@@ -788,7 +819,7 @@ mod tests {
         let pos = Vec2::new(2.75, 3.25);
         let t = Vec2::new(2.75, 0.75);
         p.target = Some(t);
-        assert_eq!(p.choose(pos, 0.0, &env), Action::Stop);
+        assert_eq!(p.choose(pos, 0.0, &Body::of(&env)), Action::Stop);
         assert_eq!(p.target(), None);
 
         // With the bottom row unknown, row 10 is a frontier cluster of 12 whose nearest cell is
@@ -798,9 +829,12 @@ mod tests {
             p.map[at(x, 11)] = UNKNOWN;
         }
         p.target = Some(t);
-        assert_eq!(p.choose(pos, FRAC_PI_2, &env), Action::TurnLeft);
+        assert_eq!(p.choose(pos, FRAC_PI_2, &Body::of(&env)), Action::TurnLeft);
         assert_eq!(p.target(), None);
         // And to the right facing +x.
-        assert_eq!(p.choose(pos, -FRAC_PI_2, &env), Action::TurnRight);
+        assert_eq!(
+            p.choose(pos, -FRAC_PI_2, &Body::of(&env)),
+            Action::TurnRight
+        );
     }
 }

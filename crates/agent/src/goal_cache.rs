@@ -16,6 +16,7 @@ use zson_sim::config::AgentConfig;
 use zson_sim::generator::SceneGenerator;
 use zson_sim::geom::Vec2;
 use zson_sim::geometry::SceneGeometry;
+use zson_sim::geometry::SemanticLabels;
 use zson_sim::render::{Outputs, goal_views};
 use zson_sim::task::{Episode, Goal};
 
@@ -142,7 +143,7 @@ impl GoalCache {
             for v in &views {
                 data.extend(encoder.embed_view(View {
                     frame: v,
-                    geometry: geo,
+                    labels: SemanticLabels::of(geo),
                 })?);
             }
             keys.push((ep.scene_id.clone(), ep.episode_id.clone()));

@@ -6,6 +6,7 @@
 //!
 //! ```
 //! use std::sync::Arc;
+//! use zson_agent::policy::{Body, GoalSpec};
 //! use zson_agent::registry::{self, AgentParts};
 //! use zson_sim::category::Category;
 //! use zson_sim::config::AgentConfig;
@@ -19,10 +20,12 @@
 //! let episode = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 0, 1.0).remove(0);
 //! let parts = AgentParts { encoder: None, checkpoint: None, argmax: false };
 //! let mut agent = registry::agent("random", parts)?;
-//! agent.reset(&episode, 7);
 //! let mut obs = env.reset(&episode)?;
+//! let text = episode.goal_text();
+//! agent.reset(GoalSpec::Text(&text), &Body::of(&env), 7)?;
 //! for _ in 0..5 {
-//!     let decision = agent.act(&obs, &env)?;
+//!     // Only a privileged agent (the oracle) is given the simulator.
+//!     let decision = agent.act(&obs, &Body::of(&env), None)?;
 //!     assert_eq!(decision.probs, Some([0.25; 4]));
 //!     let step = env.step(decision.action)?;
 //!     if step.done() {

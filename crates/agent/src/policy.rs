@@ -4,9 +4,12 @@
 use zson_sim::motion::Action;
 
 use crate::encoder::EncoderError;
+use zson_sim::config::AgentConfig;
+use zson_sim::geometry::SemanticLabels;
+use zson_sim::render::Frame;
 use zson_sim::render::Outputs;
 use zson_sim::rng::Rng;
-use zson_sim::task::{Env, Episode, Observation};
+use zson_sim::task::{Env, Observation};
 
 /// What a policy decided for one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -19,17 +22,57 @@ pub struct Decision {
     pub value: Option<f32>,
 }
 
+/// What an agent knows besides its observations: its body and camera, and what its semantic
+/// sensor's ids stand for. Nothing of where things are: that is the simulator's, and only a
+/// privileged agent ([`Policy::privileged`]) is given the simulator.
+#[derive(Clone, Copy)]
+pub struct Body<'a> {
+    /// The body, its actions and its camera.
+    pub config: &'a AgentConfig,
+    /// The labels of the semantic sensor's ids.
+    pub labels: SemanticLabels<'a>,
+}
+
+impl<'a> Body<'a> {
+    /// The body of the agent in `env`.
+    pub fn of(env: &'a Env) -> Self {
+        Self {
+            config: env.config(),
+            labels: SemanticLabels::of(env.geometry()),
+        }
+    }
+}
+
+/// The goal an agent is given when an episode starts, as a task gives it: the object goal's
+/// text, or ImageNav's goal image (the view from the goal pose, with every output).
+#[derive(Clone, Copy)]
+pub enum GoalSpec<'a> {
+    /// "sofa", "kitchen sink", "a sink and a stove".
+    Text(&'a str),
+    /// The goal view.
+    Image(&'a Frame),
+}
+
 /// An agent. The evaluation loop calls `reset` at the start of each episode, then `act` once per
 /// step until the episode ends.
 pub trait Policy: Send {
     /// The agent's name, as used by `--agent`.
     fn name(&self) -> &str;
-    /// Starts an episode; `seed` is derived from the run seed and the episode key.
-    fn reset(&mut self, episode: &Episode, seed: u64);
-    /// Chooses an action. `env` gives privileged access (only the oracle uses it; others read
-    /// the camera and body configuration and, for the concept encoder, the semantic table).
+    /// Starts an episode towards `goal`; `seed` is derived from the run seed and the episode key.
+    fn reset(&mut self, goal: GoalSpec<'_>, body: &Body<'_>, seed: u64) -> Result<(), PolicyError>;
+    /// Chooses an action from the observation and the body. `sim` is the simulator for an agent
+    /// that [`Policy::privileged`] says reads it (the oracle), and `None` for every other.
     /// An error (the goal encoder or the network failing) ends the run: no action is made up.
-    fn act(&mut self, observation: &Observation, env: &Env) -> Result<Decision, PolicyError>;
+    fn act(
+        &mut self,
+        observation: &Observation,
+        body: &Body<'_>,
+        sim: Option<&Env>,
+    ) -> Result<Decision, PolicyError>;
+    /// Whether the agent reads the simulator's truth (its runs say they were privileged).
+    fn privileged(&self) -> bool {
+        false
+    }
     /// The sensors the policy needs rendered, besides what the recorders ask for.
     fn outputs(&self) -> Outputs {
         Outputs {
@@ -46,6 +89,9 @@ pub enum PolicyError {
     /// The goal encoder failed on the goal or the view.
     #[error(transparent)]
     Encoder(#[from] EncoderError),
+    /// A privileged agent was not given the simulator.
+    #[error("the agent reads the simulator but was not given it")]
+    NotPrivileged,
     /// The network's output could not be read.
     #[error("the policy network failed: {0}")]
     Model(String),
@@ -68,11 +114,22 @@ impl Policy for RandomPolicy {
         "random"
     }
 
-    fn reset(&mut self, _episode: &Episode, seed: u64) {
+    fn reset(
+        &mut self,
+        _goal: GoalSpec<'_>,
+        _body: &Body<'_>,
+        seed: u64,
+    ) -> Result<(), PolicyError> {
         self.rng = Rng::new(seed);
+        Ok(())
     }
 
-    fn act(&mut self, _observation: &Observation, _env: &Env) -> Result<Decision, PolicyError> {
+    fn act(
+        &mut self,
+        _observation: &Observation,
+        _body: &Body<'_>,
+        _sim: Option<&Env>,
+    ) -> Result<Decision, PolicyError> {
         let id = self.rng.below(Action::COUNT) as u8;
         Ok(Decision {
             action: Action::from_id(id).unwrap_or(Action::Stop),
@@ -91,14 +148,31 @@ impl Policy for OraclePolicy {
         "oracle"
     }
 
-    fn reset(&mut self, _episode: &Episode, _seed: u64) {}
+    fn reset(
+        &mut self,
+        _goal: GoalSpec<'_>,
+        _body: &Body<'_>,
+        _seed: u64,
+    ) -> Result<(), PolicyError> {
+        Ok(())
+    }
 
-    fn act(&mut self, _observation: &Observation, env: &Env) -> Result<Decision, PolicyError> {
+    fn act(
+        &mut self,
+        _observation: &Observation,
+        _body: &Body<'_>,
+        sim: Option<&Env>,
+    ) -> Result<Decision, PolicyError> {
+        let env = sim.ok_or(PolicyError::NotPrivileged)?;
         Ok(Decision {
             action: env.oracle_action(),
             probs: None,
             value: None,
         })
+    }
+
+    fn privileged(&self) -> bool {
+        true
     }
 }
 
@@ -136,13 +210,15 @@ mod tests {
         let ep = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 1, 1.0).remove(0);
         let obs = Observation::default();
         let mut p = RandomPolicy::default();
-        p.reset(&ep, 9);
+        let body = Body::of(&env);
+        let text = ep.goal_text();
+        p.reset(GoalSpec::Text(&text), &body, 9).unwrap();
         let a: Vec<Action> = (0..400)
-            .map(|_| p.act(&obs, &env).unwrap().action)
+            .map(|_| p.act(&obs, &body, None).unwrap().action)
             .collect();
-        p.reset(&ep, 9);
+        p.reset(GoalSpec::Text(&text), &body, 9).unwrap();
         let b: Vec<Action> = (0..400)
-            .map(|_| p.act(&obs, &env).unwrap().action)
+            .map(|_| p.act(&obs, &body, None).unwrap().action)
             .collect();
         assert_eq!(a, b);
         for act in Action::ALL {

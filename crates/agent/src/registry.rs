@@ -72,6 +72,20 @@ pub fn uses_encoder(name: &str) -> bool {
     matches!(name, "frontier" | semnav::NAME)
 }
 
+/// Why a run of agent `agent` with goal encoder `encoder` (the one the agent works with) reads
+/// what a real robot could not: the simulator (the oracle), or ground-truth semantic labels (the
+/// `concept` encoder, for the agents that use one). Empty when its inputs are a robot's.
+pub fn privileged_inputs(agent: &str, encoder: &str) -> Vec<&'static str> {
+    let mut why = Vec::new();
+    if agent == "oracle" {
+        why.push("the oracle plans on the simulator's map");
+    }
+    if uses_encoder(agent) && encoder == "concept" {
+        why.push("the concept goal encoder reads ground-truth semantic labels");
+    }
+    why
+}
+
 /// The agent `name` names, built from `parts` where it needs them.
 pub fn agent(name: &str, parts: AgentParts) -> Result<Box<dyn Policy>, RegistryError> {
     let encoder = || {
@@ -121,6 +135,10 @@ mod tests {
             "{e}"
         );
         assert_eq!(encoder("concept").unwrap().name(), "concept");
+        assert_eq!(privileged_inputs("random", "concept"), Vec::<&str>::new());
+        assert_eq!(privileged_inputs("oracle", "concept").len(), 1);
+        assert_eq!(privileged_inputs("frontier", "concept").len(), 1);
+        assert!(privileged_inputs("semnav", "clip:rn50.pt").is_empty());
         let e = encoder("clip:").err().unwrap().to_string();
         assert!(e.contains("concept or clip:PATH"), "{e}");
     }

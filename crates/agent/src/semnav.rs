@@ -20,10 +20,10 @@ use tch::{Device, Kind, Tensor};
 use zson_sim::motion::Action;
 use zson_sim::render::{Frame, Outputs};
 use zson_sim::rng::Rng;
-use zson_sim::task::{Env, Episode, Observation};
+use zson_sim::task::{Env, Observation};
 
-use crate::encoder::{EncoderError, GoalEncoder, View, embed_goal, observation_features};
-use crate::policy::{Decision, Policy, PolicyError};
+use crate::encoder::{GoalEncoder, View, observation_features};
+use crate::policy::{Body, Decision, GoalSpec, Policy, PolicyError};
 
 /// The visual encoders of the design.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -646,7 +646,6 @@ pub struct SemNavPolicy {
     goal: Option<Tensor>,
     /// The goal's embedding as numbers, for the patch similarities.
     goal_vec: Vec<f32>,
-    episode: Option<Episode>,
     rng: Rng,
 }
 
@@ -689,23 +688,8 @@ impl SemNavPolicy {
             prev: START_TOKEN,
             goal: None,
             goal_vec: Vec::new(),
-            episode: None,
             rng: Rng::new(0),
         }
-    }
-
-    /// The episode's goal embedding (`None` before `reset`).
-    fn goal_embedding(&self, env: &Env) -> Result<Option<Vec<f32>>, EncoderError> {
-        let Some(ep) = &self.episode else {
-            return Ok(None);
-        };
-        let g = embed_goal(
-            self.encoder.as_ref(),
-            &ep.goal,
-            env.geometry(),
-            &env.config().camera,
-        )?;
-        Ok(Some(g))
     }
 }
 
@@ -727,25 +711,32 @@ impl Policy for SemNavPolicy {
         }
     }
 
-    fn reset(&mut self, episode: &Episode, seed: u64) {
+    fn reset(&mut self, goal: GoalSpec<'_>, body: &Body<'_>, seed: u64) -> Result<(), PolicyError> {
         self.state = Some(self.net.zero_state(1));
         self.prev = START_TOKEN;
-        self.goal = None;
-        self.episode = Some(episode.clone());
         self.rng = Rng::new(seed);
+        // The goal's embedding: its text's, or the goal image's (ImageNav).
+        self.goal_vec = match goal {
+            GoalSpec::Text(text) => self.encoder.embed_text(text)?,
+            GoalSpec::Image(frame) => self.encoder.embed_view(View {
+                frame,
+                labels: body.labels,
+            })?,
+        };
+        self.goal = Some(
+            Tensor::from_slice(&self.goal_vec)
+                .view([1, -1])
+                .to_device(self.device),
+        );
+        Ok(())
     }
 
-    fn act(&mut self, obs: &Observation, env: &Env) -> Result<Decision, PolicyError> {
-        if self.goal.is_none()
-            && let Some(g) = self.goal_embedding(env)?
-        {
-            self.goal_vec = g;
-            self.goal = Some(
-                Tensor::from_slice(&self.goal_vec)
-                    .view([1, -1])
-                    .to_device(self.device),
-            );
-        }
+    fn act(
+        &mut self,
+        obs: &Observation,
+        body: &Body<'_>,
+        _sim: Option<&Env>,
+    ) -> Result<Decision, PolicyError> {
         let (Some(goal), Some(state)) = (&self.goal, &self.state) else {
             return Err(PolicyError::Model("act before reset".into()));
         };
@@ -757,7 +748,7 @@ impl Policy for SemNavPolicy {
                 self.encoder.as_ref(),
                 View {
                     frame: &obs.frame,
-                    geometry: env.geometry(),
+                    labels: body.labels,
                 },
                 &self.goal_vec,
                 c.patches as usize,
@@ -1018,11 +1009,12 @@ mod tests {
         let run = |env: &mut Env| {
             let enc = Box::new(ConceptEncoder::new(ConceptParams::default()));
             let mut p = SemNavPolicy::load(&path, enc, false).unwrap();
-            p.reset(&ep, 5);
+            let text = ep.goal_text();
+            p.reset(GoalSpec::Text(&text), &Body::of(env), 5).unwrap();
             let mut obs = env.reset(&ep).unwrap();
             let mut actions = Vec::new();
             for _ in 0..20 {
-                let d = p.act(&obs, env).unwrap();
+                let d = p.act(&obs, &Body::of(env), None).unwrap();
                 let probs = d.probs.unwrap();
                 assert!((probs.iter().sum::<f32>() - 1.0).abs() < 1e-4);
                 assert!(d.value.is_some());

@@ -16,6 +16,7 @@ use zson_sim::dataset::TaskKind;
 use zson_sim::episodes::{imagenav_episodes, objectnav_episodes};
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geometry::SceneGeometry;
+use zson_sim::geometry::SemanticLabels;
 use zson_sim::motion::Action;
 use zson_sim::render::{Frame, Outputs};
 use zson_sim::reward::RewardKind;
@@ -314,7 +315,7 @@ impl Slot {
                 encoder,
                 View {
                     frame: &self.frame,
-                    geometry: house.env.geometry(),
+                    labels: SemanticLabels::of(house.env.geometry()),
                 },
                 &self.goal,
                 setup.patches,

@@ -74,6 +74,36 @@ pub struct SemanticInfo {
     pub object: Option<u32>,
 }
 
+/// What the semantic sensor's ids stand for, as a simulator with semantic annotations gives them
+/// (Habitat's semantic scene: each id's kind and object category, and its room's type). An agent
+/// with a semantic sensor may read it: it says what an id is, not where anything is.
+#[derive(Clone, Copy)]
+pub struct SemanticLabels<'a> {
+    geo: &'a SceneGeometry,
+}
+
+impl<'a> SemanticLabels<'a> {
+    /// The labels of `geo`'s semantic ids.
+    pub fn of(geo: &'a SceneGeometry) -> Self {
+        Self { geo }
+    }
+
+    /// What id `id` is.
+    pub fn info(&self, id: u16) -> Option<SemanticInfo> {
+        self.geo.semantic_info(id)
+    }
+
+    /// Number of semantic ids.
+    pub fn count(&self) -> usize {
+        self.geo.semantic_count()
+    }
+
+    /// The type of room `room` (as [`SemanticInfo::room`] numbers them).
+    pub fn room_type(&self, room: u16) -> Option<RoomType> {
+        self.geo.scene.rooms.get(room as usize).map(|r| r.kind)
+    }
+}
+
 /// Size of a room-raster cell, metres.
 pub const ROOM_RASTER: f32 = 0.05;
 /// The raster index `v` (in cells) falls in, truncating toward zero, if it lies in `0..len`: so
