@@ -28,6 +28,27 @@ mod tests {
     use super::transport::chunk_transport;
     use super::*;
 
+    #[test]
+    fn every_step_field_has_an_entity() {
+        // StepRecord's fields: those its JSON holds, and the images it skips there.
+        let step = &crate::fixture::episode("s", 1, 2).steps[1];
+        let mut fields: Vec<String> = serde_json::to_value(step)
+            .unwrap()
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        fields.extend(["rgb".to_string(), "depth".to_string()]);
+        fields.sort();
+        let mut listed: Vec<String> = paths::STEP_FIELDS
+            .iter()
+            .map(|(f, _)| f.to_string())
+            .collect();
+        listed.sort();
+        assert_eq!(listed, fields);
+    }
+
     use std::path::Path;
 
     use re_log_encoding::{

@@ -64,3 +64,27 @@ pub const GOAL_EMBEDDING: &str = "episode/goal_embedding";
 pub const OUTCOME: &str = "episode/outcome";
 /// The policy's action probabilities, a bar chart a step.
 pub const ACTION_PROBS: &str = "policy/action_probs";
+
+/// Where each step field of [`crate::schema::StepRecord`] is logged: the field's name, and its
+/// entity (the step itself is the [`TIMELINE`]). A test checks that every field is here and
+/// every entity is one of this table's; `scripts/read_rrd.py` reads them back.
+pub const STEP_FIELDS: [(&str, &str); 18] = [
+    ("episode_id", "(the recording's id)"),
+    ("step", TIMELINE),
+    ("position", AGENT),
+    ("rotation", AGENT),
+    ("action", ACTIONS),
+    ("action_name", ACTIONS),
+    ("reward", REWARD),
+    ("reward_terms", REWARD_TERMS),
+    ("distance_to_goal", DISTANCE),
+    ("angle_to_goal", ANGLE),
+    ("collided", ACTIONS),
+    ("goal_visible", GOAL_VISIBLE),
+    ("room", ACTIONS),
+    ("goal_similarity", SIMILARITY),
+    ("action_probs", ACTION_PROBS),
+    ("value", VALUE),
+    ("rgb", RGB),
+    ("depth", DEPTH),
+];
