@@ -5,6 +5,10 @@
 //! and after its first write the house is the one already logged (so `/scene` and `/map` are not
 //! written again), as for 99 of every 100 episodes of a 2,000-episode val run.
 //!
+//! `rrd_sdk_encode` logs the same entities, components and times through rerun's public
+//! `RecordingStream` (to memory, then encoded): the cost of the public SDK against zson's own
+//! encoder.
+//!
 //! `cargo bench --workspace --profile dev --bench sinks`
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -44,6 +48,19 @@ fn bench(c: &mut Criterion) {
     let encoder = rrd.encoder();
     g.bench_function("rrd_encode", |b| {
         b.iter(|| encoder.episode(&ep, 1).expect("an encoded episode"))
+    });
+    // The same episode through rerun's public SDK: a RecordingStream to memory, flushed and
+    // encoded to .rrd bytes (what a file sink would write).
+    g.bench_function("rrd_sdk_encode", |b| {
+        b.iter(|| {
+            let (rec, storage) = rerun::RecordingStreamBuilder::new("zson")
+                .recording_id(zson_record::rrd::recording_id(&ep))
+                .memory()
+                .expect("a stream");
+            zson_record::rrd::log_to_stream(&rec, &ep).expect("logged");
+            rec.flush_blocking().expect("flushed");
+            storage.drain_as_bytes().expect("bytes")
+        })
     });
     let mut mcap = McapWriter::create(&dir.path().join("bench.mcap")).expect("an .mcap");
     g.bench_function("mcap_write", |b| {

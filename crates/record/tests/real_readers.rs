@@ -183,3 +183,63 @@ fn the_rust_reader_reads_another_producers_mcap_in_the_same_schema() {
     assert_eq!(e.outcome.num_steps, 2);
     assert!(e.outcome.distance_to_goal.is_infinite());
 }
+
+/// rerun's public SDK and zson's own `.rrd` writer log the same content: the same episode through
+/// each, read back by rerun's Python SDK (scripts/read_rrd.py), gives the same steps, poses,
+/// images, scalars, probabilities and action log.
+#[test]
+fn the_public_sdk_and_zsons_writer_log_the_same_content() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut ep = zson_record::fixture::episode("synth/val/0", 3, 6);
+    ep.steps[2].goal_similarity = Some(0.25);
+    let ours = dir.path().join("ours.rrd");
+    let mut w = zson_record::rrd::RrdWriter::create(&ours, "zson_eval").unwrap();
+    w.write(&ep, 0).unwrap();
+    w.finish().unwrap();
+    let sdk = dir.path().join("sdk.rrd");
+    let rec = rerun::RecordingStreamBuilder::new("zson_eval")
+        .recording_id(zson_record::rrd::recording_id(&ep))
+        .save(&sdk)
+        .unwrap();
+    zson_record::rrd::log_to_stream(&rec, &ep).unwrap();
+    rec.flush_blocking().unwrap();
+    drop(rec);
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        let env = PythonEnv::locate();
+        let mut cmd = env.python().unwrap();
+        cmd.arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../scripts/read_rrd.py"
+        ))
+        .arg(p)
+        .arg("--all");
+        let (ok, out, err) = PythonEnv::run(cmd, "python").unwrap();
+        assert!(ok, "read_rrd.py {}: {err}", p.display());
+        serde_json::from_str(&out).unwrap()
+    };
+    let (a, b) = (read(&ours), read(&sdk));
+    let id = zson_record::rrd::recording_id(&ep);
+    let (a, b) = (&a["episodes"][id.as_str()], &b["episodes"][id.as_str()]);
+    assert!(a.is_object() && b.is_object(), "{a}\n{b}");
+    assert_eq!(a["steps"].as_array().unwrap().len(), ep.steps.len());
+    for field in [
+        "steps",
+        "rgb_sha256",
+        "translations",
+        "rotations",
+        "reward",
+        "distance_to_goal",
+        "goal_similarity",
+        "angle_to_goal",
+        "goal_visible",
+        "value",
+        "reward_terms",
+        "action_probs",
+        "actions",
+        "reward_term_names",
+        "goal_image_sha256",
+        "timelines",
+    ] {
+        assert_eq!(a[field], b[field], "{field}");
+    }
+}

@@ -77,15 +77,83 @@ pub(super) fn info_json(start: &EpisodeStart) -> serde_json::Result<String> {
     serde_json::to_string_pretty(&v)
 }
 
+/// Where an episode's rows go: zson's own chunk builder ([`ChunkLog`], what the `.rrd` sink
+/// writes) or rerun's `RecordingStream` (its public SDK; see [`log_to_stream`]).
+pub trait Rows {
+    /// Logs `arch` at `entity`, at `time` on the step timeline (`None`: static).
+    fn row(&mut self, entity: &str, time: Option<i64>, arch: &dyn AsComponents);
+    /// Logs `arch` at `entity` at the time point `tp`.
+    fn row_at(&mut self, entity: EntityPath, tp: TimePoint, arch: &dyn AsComponents);
+}
+
+impl Rows for ChunkLog {
+    fn row(&mut self, entity: &str, time: Option<i64>, arch: &dyn AsComponents) {
+        ChunkLog::row(self, entity, time, arch);
+    }
+
+    fn row_at(&mut self, entity: EntityPath, tp: TimePoint, arch: &dyn AsComponents) {
+        ChunkLog::row_at(self, entity, tp, arch);
+    }
+}
+
+/// Rerun's public SDK as a [`Rows`]: each row logged on the stream at its time.
+struct StreamRows<'a> {
+    rec: &'a rerun::RecordingStream,
+    error: Option<String>,
+}
+
+impl Rows for StreamRows<'_> {
+    fn row(&mut self, entity: &str, time: Option<i64>, arch: &dyn AsComponents) {
+        let tp = match time {
+            Some(t) => TimePoint::default().with(rerun::Timeline::new_sequence(paths::TIMELINE), t),
+            None => TimePoint::default(),
+        };
+        self.row_at(EntityPath::from(entity), tp, arch);
+    }
+
+    fn row_at(&mut self, entity: EntityPath, tp: TimePoint, arch: &dyn AsComponents) {
+        let logged = if tp.is_static() {
+            self.rec.log_static(entity, arch)
+        } else {
+            for (timeline, cell) in tp.iter() {
+                self.rec.set_time(*timeline, *cell);
+            }
+            self.rec.log(entity, arch)
+        };
+        if let Err(e) = logged {
+            self.error.get_or_insert(e.to_string());
+        }
+    }
+}
+
+/// Logs episode `ep` on `rec` through rerun's public SDK, with the same entities, components and
+/// times as the `.rrd` sink writes (a test reads both back through rerun's Python SDK and
+/// compares them; the sinks benchmark times the two).
+pub fn log_to_stream(rec: &rerun::RecordingStream, ep: &EpisodeRecord) -> Result<(), String> {
+    // No wall-clock timeline: the recording's times are its steps.
+    rec.set_log_time_enabled(false);
+    let mut rows = StreamRows { rec, error: None };
+    log_episode(&mut rows, ep)?;
+    rows.error.map_or(Ok(()), Err)
+}
+
 /// All messages of one episode's recording.
 pub(super) fn episode_messages(
     application_id: &'static str,
     ep: &EpisodeRecord,
     ordinal: u64,
 ) -> Result<Vec<Message>, String> {
-    let start = &ep.start;
     let store = StoreId::recording(application_id, recording_id(ep));
     let mut log = ChunkLog::new(store.clone(), ordinal);
+    log_episode(&mut log, ep)?;
+    let mut messages = vec![(store_info(&store), None)];
+    messages.extend(log.finish()?);
+    Ok(messages)
+}
+
+/// Logs every row of episode `ep` on `log`.
+fn log_episode(log: &mut dyn Rows, ep: &EpisodeRecord) -> Result<(), String> {
+    let start = &ep.start;
     log.row_at(
         EntityPath::properties(),
         TimePoint::default(),
@@ -287,7 +355,5 @@ pub(super) fn episode_messages(
         &rerun::TextDocument::new(format!("```json\n{outcome}\n```"))
             .with_media_type(rerun::MediaType::markdown()),
     );
-    let mut messages = vec![(store_info(&store), None)];
-    messages.extend(log.finish()?);
-    Ok(messages)
+    Ok(())
 }
