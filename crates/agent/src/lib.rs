@@ -48,6 +48,11 @@ pub mod goal_cache;
 pub mod policy;
 pub mod ppo;
 pub mod registry;
-pub mod segments;
+mod segments;
 pub mod semnav;
 pub mod vecenv;
+
+/// The types most programs need, at the crate root.
+pub use encoder::{GoalEncoder, View};
+pub use policy::{Body, Decision, GoalSpec, Policy, PolicyError};
+pub use registry::{AGENTS, AgentParts, RegistryError};

@@ -7,7 +7,7 @@
 //! An episode to MCAP and back:
 //!
 //! ```
-//! use zson_record::mcap::{McapWriter, read_episodes};
+//! use zson_record::{McapWriter, read_episodes};
 //!
 //! let dir = tempfile::tempdir()?;
 //! let path = dir.path().join("run.mcap");
@@ -32,3 +32,10 @@ pub mod tools;
 /// Test data: small, fully populated episodes (for this and other crates' tests).
 #[doc(hidden)]
 pub mod fixture;
+
+/// The types most programs need, at the crate root.
+pub use mcap::{McapWriter, read_episodes};
+pub use rrd::RrdWriter;
+pub use schema::{EpisodeOutcome, EpisodeRecord, EpisodeStart, StepRecord};
+pub use sink::EpisodeSink;
+pub use table::{EpisodeRow, TableWriter, read_table};

@@ -14,11 +14,8 @@
 //! ```
 //! use std::sync::Arc;
 //! use zson_sim::category::Category;
-//! use zson_sim::config::AgentConfig;
 //! use zson_sim::episodes::objectnav_episodes;
-//! use zson_sim::generator::{SceneGenerator, Split};
-//! use zson_sim::geometry::SceneGeometry;
-//! use zson_sim::task::{Env, Outcome};
+//! use zson_sim::{AgentConfig, Env, Outcome, SceneGenerator, SceneGeometry, Split};
 //!
 //! let house = SceneGenerator::new().split_scene(Split::Val, 0)?;
 //! let geo = Arc::new(SceneGeometry::new(house)?);
@@ -36,11 +33,13 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+// The modules a program uses are public; the renderer's text, the furniture's shapes and the
+// oracle's planner are the simulator's own.
 pub mod category;
 pub mod config;
 pub mod dataset;
 pub mod episodes;
-pub mod font;
+mod font;
 pub mod generator;
 pub mod geom;
 pub mod geometry;
@@ -50,11 +49,19 @@ pub mod material;
 pub mod metrics;
 pub mod motion;
 pub mod nav;
-pub mod oracle;
+mod oracle;
 pub mod render;
 pub mod reward;
 pub mod rng;
 pub mod room;
 pub mod scene;
-pub mod shapes;
+mod shapes;
 pub mod task;
+
+/// The types most programs need, at the crate root.
+pub use config::AgentConfig;
+pub use generator::{SceneGenerator, Split};
+pub use geometry::SceneGeometry;
+pub use metrics::Metric;
+pub use motion::Action;
+pub use task::{Env, Episode, Goal, Observation, Outcome, StepResult};

@@ -57,7 +57,7 @@ pub struct FreeWall {
 }
 
 /// An object instance. Its shape (the boxes it is built from) follows from its category, size,
-/// room type and `variant`, see [`crate::shapes`].
+/// room type and `variant`, see the simulator's `shapes` module.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Object {
     /// The category.

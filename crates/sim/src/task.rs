@@ -573,7 +573,7 @@ impl Env {
     }
 
     /// The action the shortest-path oracle takes from the current state: the next action of a
-    /// plan made with the body's own motion ([`crate::oracle`]) to a state in the success area
+    /// plan made with the body's own motion (the simulator's `oracle` module) to a state in the success area
     /// (for ImageNav facing the goal heading), then STOP. The plan is kept while the agent
     /// follows it, and made again from any state off it.
     pub fn oracle_action(&self) -> Action {
