@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use super::format::{EpisodeMessage, McapError, topics};
-use super::reader::{RawMessage, RawMessages};
+use super::raw::{RawMessage, RawMessages};
 use super::writer::McapWriter;
 
 /// Copies the first `n` complete episodes of an `.mcap` this writer made into `to` (for

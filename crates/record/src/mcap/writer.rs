@@ -514,7 +514,7 @@ mod tests {
         w.write(&fixture::episode("s/0", 0, 3)).unwrap();
         w.write(&fixture::episode("s/0", 1, 2)).unwrap();
         w.finish().unwrap();
-        let mut raw = super::super::reader::RawMessages::open(&path).unwrap();
+        let mut raw = super::super::raw::RawMessages::open(&path).unwrap();
         let mut steps = Vec::new();
         let mut last = 0;
         while let Some(m) = raw.next_message().unwrap() {
