@@ -129,13 +129,18 @@ impl Rows for StreamRows<'_> {
 /// Logs episode `ep` on `rec` through rerun's public SDK, with the same entities, components and
 /// times as the `.rrd` sink writes (a test reads both back through rerun's Python SDK and
 /// compares them; the sinks benchmark times the two).
-pub fn log_to_stream(rec: &rerun::RecordingStream, ep: &EpisodeRecord) -> Result<(), String> {
+pub fn log_to_stream(rec: &rerun::RecordingStream, ep: &EpisodeRecord) -> Result<(), StreamError> {
     // No wall-clock timeline: the recording's times are its steps.
     rec.set_log_time_enabled(false);
     let mut rows = StreamRows { rec, error: None };
-    log_episode(&mut rows, ep)?;
-    rows.error.map_or(Ok(()), Err)
+    log_episode(&mut rows, ep).map_err(StreamError)?;
+    rows.error.map_or(Ok(()), |e| Err(StreamError(e)))
 }
+
+/// What rerun's SDK (or an episode's JSON) refused while an episode was logged on a stream.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("rerun: {0}")]
+pub struct StreamError(pub String);
 
 /// All messages of one episode's recording.
 pub(super) fn episode_messages(
