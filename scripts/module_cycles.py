@@ -43,18 +43,26 @@ def modules(src: Path) -> dict[str, list[Path]]:
     return out
 
 
-def edges_of(mods: dict[str, list[Path]]) -> set[tuple[str, str]]:
+def refs_of(code: str, single: re.Pattern[str], group: re.Pattern[str]) -> set[str]:
+    """The module names `code` reaches through `single` paths (`crate::B`) and `group` imports
+    (`use crate::{B, C::d}`)."""
+    refs = set(single.findall(code))
+    for g in group.findall(code):
+        for item in g.split(","):
+            head = item.strip().split("::")[0].strip()
+            if head:
+                refs.add(head)
+    return refs
+
+
+def edges_among(
+    mods: dict[str, list[Path]], single: re.Pattern[str], group: re.Pattern[str]
+) -> set[tuple[str, str]]:
+    """(A, B) for each module A whose code names module B by `single` or `group`."""
     edges = set()
     for name, files in mods.items():
         for f in files:
-            code = code_of(f.read_text())
-            refs = set(CRATE_REF.findall(code))
-            for group in USE_GROUP.findall(code):
-                for item in re.split(r",", group):
-                    head = item.strip().split("::")[0].strip()
-                    if head:
-                        refs.add(head)
-            for r in refs:
+            for r in refs_of(code_of(f.read_text()), single, group):
                 if r in mods and r != name:
                     edges.add((name, r))
     return edges
@@ -118,22 +126,10 @@ def cycles_of(nodes: list[str], edges: set[tuple[str, str]]) -> list[list[str]]:
 
 def sub_edges(folder: Path) -> tuple[list[str], set[tuple[str, str]]]:
     """The submodules of a folder module (mod.rs aside) and their `super::B` / `crate::X::B` edges."""
-    files = {p.stem: p for p in sorted(folder.glob("*.rs")) if p.stem != "mod"}
-    pat = re.compile(r"\b(?:super|crate::" + folder.name + r")::([a-z_][a-z0-9_]*)")
+    files = {p.stem: [p] for p in sorted(folder.glob("*.rs")) if p.stem != "mod"}
+    single = re.compile(r"\b(?:super|crate::" + folder.name + r")::([a-z_][a-z0-9_]*)")
     group = re.compile(r"\buse\s+(?:super|crate::" + folder.name + r")::\{([^;]*)\}", re.S)
-    edges = set()
-    for name, f in files.items():
-        code = code_of(f.read_text())
-        refs = set(pat.findall(code))
-        for g in group.findall(code):
-            for item in g.split(","):
-                head = item.strip().split("::")[0].strip()
-                if head:
-                    refs.add(head)
-        for r in refs:
-            if r in files and r != name:
-                edges.add((name, r))
-    return sorted(files), edges
+    return sorted(files), edges_among(files, single, group)
 
 
 def main(argv: list[str]) -> int:
@@ -142,7 +138,7 @@ def main(argv: list[str]) -> int:
     report, total = {}, 0
     for src in srcs:
         mods = modules(src)
-        edges = edges_of(mods)
+        edges = edges_among(mods, CRATE_REF, USE_GROUP)
         cyc = cycles_of(sorted(mods), edges)
         total += len(cyc)
         key = str(src.parent.relative_to(root)) or "."

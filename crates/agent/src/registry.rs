@@ -88,11 +88,12 @@ pub fn privileged_inputs(agent: &str, encoder: &str) -> Vec<&'static str> {
 
 /// The agent `name` names, built from `parts` where it needs them.
 pub fn agent(name: &str, parts: AgentParts) -> Result<Box<dyn Policy>, RegistryError> {
-    let encoder = || {
-        parts
-            .encoder
-            .ok_or(RegistryError::NoEncoder(name.to_string()))
-    };
+    let AgentParts {
+        encoder,
+        checkpoint,
+        argmax,
+    } = parts;
+    let encoder = || encoder.ok_or(RegistryError::NoEncoder(name.to_string()));
     match name {
         "random" => Ok(Box::new(RandomPolicy::default())),
         "oracle" => Ok(Box::new(OraclePolicy)),
@@ -101,11 +102,7 @@ pub fn agent(name: &str, parts: AgentParts) -> Result<Box<dyn Policy>, RegistryE
             encoder()?,
         ))),
         semnav::NAME => {
-            let ckpt = parts
-                .checkpoint
-                .clone()
-                .ok_or(RegistryError::NoCheckpoint)?;
-            let argmax = parts.argmax;
+            let ckpt = checkpoint.ok_or(RegistryError::NoCheckpoint)?;
             Ok(Box::new(SemNavPolicy::load(&ckpt, encoder()?, argmax)?))
         }
         _ => Err(RegistryError::UnknownAgent(name.to_string())),

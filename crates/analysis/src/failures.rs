@@ -411,6 +411,21 @@ mod tests {
             .collect()
     }
 
+    /// 100 steps back and forth between x = 0 and x = 1, ten steps at each, 4 m from the goal.
+    fn shuttle() -> Vec<StepRecord> {
+        (0..100)
+            .map(|k| {
+                step(
+                    k,
+                    if (k / 10) % 2 == 0 { 0.0 } else { 1.0 },
+                    4.0,
+                    0.0,
+                    false,
+                )
+            })
+            .collect()
+    }
+
     fn mode(ep: &EpisodeRecord) -> Mode {
         classify(ep).unwrap().mode
     }
@@ -436,18 +451,7 @@ mod tests {
             .collect();
         assert_eq!(mode(&episode(s, "step_limit")), Mode::Stuck);
         // Back and forth between two places.
-        let s: Vec<_> = (0..100)
-            .map(|k| {
-                step(
-                    k,
-                    if (k / 10) % 2 == 0 { 0.0 } else { 1.0 },
-                    4.0,
-                    0.0,
-                    false,
-                )
-            })
-            .collect();
-        assert_eq!(mode(&episode(s, "step_limit")), Mode::Looping);
+        assert_eq!(mode(&episode(shuttle(), "step_limit")), Mode::Looping);
         // Saw the goal at 4 m, never got nearer.
         assert_eq!(
             mode(&episode(walk(40, 4.0, 0.0, Some(5)), "step_limit")),
@@ -507,17 +511,6 @@ mod tests {
         let mut reached = walk(10, 1.0, 0.1, Some(2));
         reached.push(step(10, 3.0, 0.05, 0.2, false));
         reached.push(step(11, 3.2, 0.6, 0.2, false));
-        let shuttle: Vec<_> = (0..100)
-            .map(|k| {
-                step(
-                    k,
-                    if (k / 10) % 2 == 0 { 0.0 } else { 1.0 },
-                    4.0,
-                    0.0,
-                    false,
-                )
-            })
-            .collect();
         // The stop at x = 2.25 with a bed 0.54 m off and a dresser 0.7 m off (footprint
         // distances: centre distance less 0.3).
         let mut beside_bed = episode(walk(10, 3.0, 0.1, None), "stopped_outside");
@@ -594,7 +587,7 @@ mod tests {
             // steps before: 40% is 40.
             (
                 "shuttle",
-                episode(shuttle, "step_limit"),
+                episode(shuttle(), "step_limit"),
                 Looping,
                 Looping,
                 4.0,

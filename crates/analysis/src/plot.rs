@@ -508,6 +508,22 @@ mod tests {
         })
     }
 
+    /// Success by category of two runs: run a 0.5 for bed and nothing for chair, run b 0.2 and
+    /// 0.7, each ±0.1.
+    fn two_runs() -> Bars {
+        Bars {
+            title: "SR by category".into(),
+            x_label: "goal category".into(),
+            y_label: "success rate".into(),
+            groups: vec!["bed".into(), "chair".into()],
+            series: vec![
+                ("run a".into(), vec![est(0.5), None]),
+                ("run b".into(), vec![est(0.2), est(0.7)]),
+            ],
+            y_max: Some(1.0),
+        }
+    }
+
     /// The chart's values as `scripts/read_plot.py` reads them back out of the SVG (Python's
     /// XML parser and the axes' tick labels: nothing of this module).
     fn read_back(svg: &Path) -> serde_json::Value {
@@ -547,17 +563,7 @@ mod tests {
     fn the_values_drawn_read_back_from_the_svg() {
         let dir = tempfile::tempdir().unwrap();
         // Bars: run a 0.5 for bed and nothing for chair; run b 0.2 and 0.7.
-        let b = Bars {
-            title: "SR".into(),
-            x_label: "goal category".into(),
-            y_label: "success rate".into(),
-            groups: vec!["bed".into(), "chair".into()],
-            series: vec![
-                ("run a".into(), vec![est(0.5), None]),
-                ("run b".into(), vec![est(0.2), est(0.7)]),
-            ],
-            y_max: Some(1.0),
-        };
+        let b = two_runs();
         bars(&dir.path().join("sr"), &b).unwrap();
         let v = read_back(&dir.path().join("sr.svg"));
         let a = bars_of(&v, "#1F77B4");
@@ -695,17 +701,7 @@ mod tests {
     #[test]
     fn every_chart_writes_a_png_and_an_svg_with_its_labels() {
         let dir = tempfile::tempdir().unwrap();
-        let b = Bars {
-            title: "SR by category".into(),
-            x_label: "goal category".into(),
-            y_label: "success rate".into(),
-            groups: vec!["bed".into(), "chair".into()],
-            series: vec![
-                ("run a".into(), vec![est(0.5), None]),
-                ("run b".into(), vec![est(0.2), est(0.7)]),
-            ],
-            y_max: Some(1.0),
-        };
+        let b = two_runs();
         let files = bars(&dir.path().join("sr"), &b).unwrap();
         assert_eq!(files.len(), 2);
         let svg = std::fs::read_to_string(&files[1]).unwrap();

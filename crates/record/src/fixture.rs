@@ -129,6 +129,16 @@ pub fn episode(scene: &str, n: u32, steps: u32) -> EpisodeRecord {
     }
 }
 
+/// The names of the fields a step record's JSON holds (the images are written elsewhere), as
+/// serde writes them for a fixture step.
+pub fn step_json_fields() -> Vec<String> {
+    let step = &episode("s", 1, 2).steps[1];
+    match serde_json::to_value(step) {
+        Ok(serde_json::Value::Object(fields)) => fields.keys().cloned().collect(),
+        other => panic!("a step record serialises to an object, not {other:?}"),
+    }
+}
+
 /// Writes over the finished chunk record at `at` of an MCAP file's bytes the placeholder header
 /// the mcap writer keeps there while the chunk is being written (`write_placeholder_header`:
 /// record length, sizes and CRC all ones, times zero), so that a cut inside the chunk is what a

@@ -207,14 +207,8 @@ mod tests {
             .keys()
             .cloned()
             .collect();
-        let step = &crate::fixture::episode("s", 1, 2).steps[1];
-        let mut written: std::collections::BTreeSet<String> = serde_json::to_value(step)
-            .unwrap()
-            .as_object()
-            .unwrap()
-            .keys()
-            .cloned()
-            .collect();
+        let mut written: std::collections::BTreeSet<String> =
+            crate::fixture::step_json_fields().into_iter().collect();
         written.insert("scene_id".into());
         assert_eq!(declared, written);
         for r in schema["required"].as_array().unwrap() {

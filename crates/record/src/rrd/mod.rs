@@ -31,14 +31,7 @@ mod tests {
     #[test]
     fn every_step_field_has_an_entity() {
         // StepRecord's fields: those its JSON holds, and the images it skips there.
-        let step = &crate::fixture::episode("s", 1, 2).steps[1];
-        let mut fields: Vec<String> = serde_json::to_value(step)
-            .unwrap()
-            .as_object()
-            .unwrap()
-            .keys()
-            .cloned()
-            .collect();
+        let mut fields = crate::fixture::step_json_fields();
         fields.extend(["rgb".to_string(), "depth".to_string()]);
         fields.sort();
         let mut listed: Vec<String> = paths::STEP_FIELDS
