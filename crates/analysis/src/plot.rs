@@ -524,6 +524,18 @@ mod tests {
         }
     }
 
+    /// A 2 × 2 text × image heatmap: 0.3 and 0.28 on the diagonal, 0.1 and 0.05 off it.
+    fn two_by_two() -> Heatmap {
+        Heatmap {
+            title: "text × image".into(),
+            rows: vec!["a".into(), "b".into()],
+            columns: vec!["a".into(), "b".into()],
+            values: vec![vec![0.3, 0.1], vec![0.05, 0.28]],
+            y_label: "text".into(),
+            x_label: "images".into(),
+        }
+    }
+
     /// The chart's values as `scripts/read_plot.py` reads them back out of the SVG (Python's
     /// XML parser and the axes' tick labels: nothing of this module).
     fn read_back(svg: &Path) -> serde_json::Value {
@@ -637,18 +649,7 @@ mod tests {
         }
 
         // A heatmap: its cells say their values, the highest darkest.
-        heatmap(
-            &dir.path().join("heat"),
-            &Heatmap {
-                title: "text × image".into(),
-                rows: vec!["a".into(), "b".into()],
-                columns: vec!["a".into(), "b".into()],
-                values: vec![vec![0.3, 0.1], vec![0.05, 0.28]],
-                y_label: "text".into(),
-                x_label: "images".into(),
-            },
-        )
-        .unwrap();
+        heatmap(&dir.path().join("heat"), &two_by_two()).unwrap();
         let v = read_back(&dir.path().join("heat.svg"));
         let texts: Vec<&str> = v["texts"]
             .as_array()
@@ -731,18 +732,7 @@ mod tests {
             },
         )
         .unwrap();
-        heatmap(
-            &dir.path().join("heat"),
-            &Heatmap {
-                title: "text × image".into(),
-                rows: vec!["a".into(), "b".into()],
-                columns: vec!["a".into(), "b".into()],
-                values: vec![vec![0.3, 0.1], vec![0.05, 0.28]],
-                y_label: "text".into(),
-                x_label: "images".into(),
-            },
-        )
-        .unwrap();
+        heatmap(&dir.path().join("heat"), &two_by_two()).unwrap();
         histogram(
             &dir.path().join("len"),
             &Histogram {
