@@ -136,6 +136,16 @@ mod tests {
         assert_eq!(privileged_inputs("oracle", "concept").len(), 1);
         assert_eq!(privileged_inputs("frontier", "concept").len(), 1);
         assert!(privileged_inputs("semnav", "clip:rn50.pt").is_empty());
+        // The agents that need a goal encoder or a checkpoint say so when they lack one.
+        let bare = || AgentParts {
+            encoder: None,
+            checkpoint: None,
+            argmax: false,
+        };
+        let e = agent("frontier", bare()).err().unwrap().to_string();
+        assert_eq!(e, "frontier needs a goal encoder");
+        let e = agent("semnav", parts()).err().unwrap().to_string();
+        assert_eq!(e, "semnav needs a checkpoint");
         let e = encoder("clip:").err().unwrap().to_string();
         assert!(e.contains("concept or clip:PATH"), "{e}");
     }

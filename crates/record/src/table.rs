@@ -687,6 +687,23 @@ mod tests {
     use super::*;
 
     #[test]
+    fn an_unknown_outcome_is_refused_naming_the_file_and_the_value() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("odd.parquet");
+        let mut df = to_frame(&[EpisodeRow::of(&crate::fixture::episode("s", 1, 3), 0)]).unwrap();
+        df.with_column(Column::new("outcome".into(), ["gave_up"]))
+            .unwrap();
+        ParquetWriter::new(File::create(&path).unwrap())
+            .finish(&mut df)
+            .unwrap();
+        let e = read_table(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("odd.parquet") && e.contains("\"gave_up\" is not an outcome"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn the_metric_columns_are_the_metrics_in_order() {
         let names: Vec<&str> = Metric::ALL.iter().map(|m| m.name()).collect();
         assert_eq!(&COLUMNS[12..21], names.as_slice());
