@@ -62,6 +62,24 @@ impl Run {
         self.out.join("episodes.parquet")
     }
 
+    /// The table's files, by name, with their bytes: the file, or a run in progress's parts.
+    fn table_files(&self) -> Vec<(PathBuf, Vec<u8>)> {
+        let parts = zson_record::table::parts_dir(&self.table());
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&parts)
+            .map(|d| d.map(|e| e.unwrap().path()).collect())
+            .unwrap_or_default();
+        files.push(self.table());
+        files.sort();
+        files
+            .into_iter()
+            .filter(|f| f.exists())
+            .map(|f| {
+                let b = std::fs::read(&f).unwrap();
+                (f, b)
+            })
+            .collect()
+    }
+
     fn bytes(&self) -> [Vec<u8>; 3] {
         [
             std::fs::read(&self.rrd).unwrap(),
@@ -588,6 +606,10 @@ fn a_killed_run_keeps_its_episodes_and_resume_finishes_it_exactly() {
     let rows = read_table(&part.table()).unwrap();
     let n = rows.len();
     assert!((3..40).contains(&n), "killed after {n} episodes");
+    assert!(
+        !part.table().exists() && zson_record::table::parts_dir(&part.table()).is_dir(),
+        "a killed run's table is its dataset folder"
+    );
     // Every completed episode is readable in all three files.
     let mcap = read_episodes(&part.mcap, ReadOptions { images: true }).unwrap();
     assert!(mcap.len() >= n);
@@ -699,12 +721,10 @@ fn a_resume_killed_while_copying_starts_again_from_the_copies() {
     let options = zson_record::table::read_run(&whole.table())
         .unwrap()
         .unwrap();
-    zson_record::table::TableWriter::new(&cut.table(), rows[..5].to_vec())
-        .unwrap()
-        .with_run(options)
-        .write()
-        .unwrap();
-    let table = std::fs::read(cut.table()).unwrap();
+    let mut w = zson_record::table::TableWriter::new(&cut.table()).with_run(options);
+    w.start(rows[..5].to_vec()).unwrap();
+    let table = cut.table_files();
+    assert_eq!(table.len(), 1, "five rows are one part");
     for f in [&cut.rrd, &cut.mcap] {
         std::fs::rename(f, aside(f)).unwrap();
         let copied = std::fs::read(aside(f)).unwrap();
@@ -719,7 +739,11 @@ fn a_resume_killed_while_copying_starts_again_from_the_copies() {
         .output()
         .unwrap();
     assert!(!o.status.success(), "{}", text(&o));
-    assert_eq!(std::fs::read(cut.table()).unwrap(), table, "{}", text(&o));
+    assert!(
+        cut.table_files() == table,
+        "the table changed: {}",
+        text(&o)
+    );
     std::fs::write(aside(&cut.rrd), &rrd_copy).unwrap();
     cut.eval(&[&SMALL[..], &["--resume"]].concat());
     assert!(cut.bytes() == whole.bytes(), "the resumed files differ");
@@ -881,17 +905,17 @@ fn raw_rgb_is_recorded_as_raw_images_in_both_formats() {
     assert_eq!(img["bytes"], 128 * 128 * 3);
 }
 
-/// A table long enough to have kept row groups and, in its last group, several pages (all
-/// LZ4-compressed) reads back in Python's polars and pyarrow, which researchers read it with, as
-/// the rows written.
+/// A run's table in progress, a dataset folder of several part files, reads back in Python's
+/// polars, pyarrow and pandas, which researchers read it with, as one table of the rows pushed;
+/// so does the file it is compacted into.
 #[test]
-fn a_table_of_several_row_groups_reads_back_in_python() {
+fn a_table_in_progress_and_finished_reads_back_in_python() {
     use zson_record::fixture;
-    use zson_record::table::{EpisodeRow, ROW_GROUP_ROWS, write_table};
+    use zson_record::table::{EpisodeRow, PART_ROWS, TableWriter, parts_dir};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("episodes.parquet");
     let ep = fixture::episode("synth/val/0", 0, 3);
-    let n = 2 * ROW_GROUP_ROWS + 300;
+    let n = 3 * PART_ROWS + 17;
     let rows: Vec<EpisodeRow> = (0..n)
         .map(|i| {
             let mut r = EpisodeRow::of(&ep, i as u64);
@@ -903,46 +927,64 @@ fn a_table_of_several_row_groups_reads_back_in_python() {
             r
         })
         .collect();
-    write_table(&path, &rows).unwrap();
+    let mut w = TableWriter::new(&path).with_run("{}");
+    w.start(Vec::new()).unwrap();
+    for r in &rows {
+        w.push(r.clone()).unwrap();
+    }
+    let read = |p: &Path| -> Value {
+        let env = PythonEnv::locate();
+        let mut cmd = env.python().expect("the project's Python");
+        cmd.arg("-c")
+            .arg(concat!(
+                "import json, sys, pathlib, polars as pl, pyarrow.parquet as pq, pandas as pd\n",
+                "p = pathlib.Path(sys.argv[1])\n",
+                "t = pq.read_table(p)\n",
+                "d = pl.read_parquet(p / '*.parquet' if p.is_dir() else p)\n",
+                "f = pd.read_parquet(p)\n",
+                "print(json.dumps({'files': len(list(p.glob('*'))) if p.is_dir() else 1,\n",
+                "  'arrow_rows': t.num_rows, 'polars_rows': d.height, 'pandas_rows': len(f),\n",
+                "  'episode_ids': d['episode_id'].to_list(),\n",
+                "  'arrow_scenes': t.column('scene_id').to_pylist(),\n",
+                "  'pandas_ids': [int(i) for i in f['run_index']],\n",
+                "  'spl_sum': float(d['spl'].sum()), 'arrow_spl_sum': float(sum(t.column('spl').to_pylist())),\n",
+                "  'pandas_spl_sum': float(f['spl'].sum())}))\n",
+            ))
+            .arg(p);
+        let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+        assert!(ok, "python could not read {}:\n{err}", p.display());
+        serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"))
+    };
+    let check = |py: &Value, files: usize| {
+        assert_eq!(py["files"], files, "{py}");
+        for key in ["arrow_rows", "polars_rows", "pandas_rows"] {
+            assert_eq!(py[key], n, "{key}");
+        }
+        let ids: Vec<String> = rows.iter().map(|r| r.episode_id.clone()).collect();
+        assert_eq!(py["episode_ids"], serde_json::json!(ids));
+        let scenes: Vec<String> = rows.iter().map(|r| r.scene_id.clone()).collect();
+        assert_eq!(py["arrow_scenes"], serde_json::json!(scenes));
+        assert_eq!(
+            py["pandas_ids"],
+            serde_json::json!((0..n).collect::<Vec<_>>())
+        );
+        let spl: f64 = rows.iter().map(|r| f64::from(r.outcome.spl)).sum();
+        for key in ["spl_sum", "arrow_spl_sum", "pandas_spl_sum"] {
+            assert!(
+                close(py[key].as_f64().unwrap(), spl),
+                "{key} {} vs {spl}",
+                py[key]
+            );
+        }
+    };
+    check(&read(&parts_dir(&path)), 4);
+    w.finish().unwrap();
+    assert!(!parts_dir(&path).exists());
+    check(&read(&path), 1);
     assert!(
         read_table(&path).unwrap() == rows,
         "the Rust reader gives the rows back"
     );
-    let env = PythonEnv::locate();
-    let mut cmd = env.python().expect("the project's Python");
-    cmd.arg("-c")
-        .arg(concat!(
-            "import json, sys, polars as pl, pyarrow.parquet as pq\n",
-            "p = sys.argv[1]\n",
-            "f = pq.ParquetFile(p)\n",
-            "t = pq.read_table(p)\n",
-            "d = pl.read_parquet(p)\n",
-            "print(json.dumps({'groups': f.metadata.num_row_groups,\n",
-            "  'codecs': [f.metadata.row_group(i).column(0).compression for i in range(f.metadata.num_row_groups)],\n",
-            "  'arrow_rows': t.num_rows, 'polars_rows': d.height,\n",
-            "  'episode_ids': d['episode_id'].to_list(), 'arrow_scenes': t.column('scene_id').to_pylist(),\n",
-            "  'spl_sum': float(d['spl'].sum()), 'arrow_spl_sum': float(sum(t.column('spl').to_pylist()))}))\n",
-        ))
-        .arg(&path);
-    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
-    assert!(ok, "python could not read the table:\n{err}");
-    let py: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"));
-    assert_eq!(py["groups"], 3);
-    assert_eq!(py["codecs"], serde_json::json!(["LZ4", "LZ4", "LZ4"]));
-    assert_eq!(py["arrow_rows"], n);
-    assert_eq!(py["polars_rows"], n);
-    let ids: Vec<String> = rows.iter().map(|r| r.episode_id.clone()).collect();
-    assert_eq!(py["episode_ids"], serde_json::json!(ids));
-    let scenes: Vec<String> = rows.iter().map(|r| r.scene_id.clone()).collect();
-    assert_eq!(py["arrow_scenes"], serde_json::json!(scenes));
-    let spl: f64 = rows.iter().map(|r| f64::from(r.outcome.spl)).sum();
-    for key in ["spl_sum", "arrow_spl_sum"] {
-        assert!(
-            close(py[key].as_f64().unwrap(), spl),
-            "{key} {} vs {spl}",
-            py[key]
-        );
-    }
 }
 
 /// Every `/step` and `/episode` field as Python's `mcap` reader decodes it, against the values

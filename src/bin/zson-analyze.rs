@@ -32,7 +32,8 @@ enum Command {
     /// SR, SPL, SoftSPL, distance_to_goal, steps and collisions, each with a 95% bootstrap
     /// interval, overall and by a column.
     Summary {
-        /// episodes.parquet tables, .mcap recordings and ZSON eval_metrics.json files
+        /// episodes.parquet tables (a run in progress: its episodes.parts folder), .mcap recordings
+        /// and ZSON eval_metrics.json files
         /// (shards and runs together).
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
@@ -92,7 +93,8 @@ enum Command {
     /// success by difficulty, episode lengths, failure modes by category (from .mcap files)
     /// and the goal encoder's text × image similarity heatmap; runs side by side.
     Plot {
-        /// episodes.parquet tables, .mcap recordings and ZSON eval_metrics.json files.
+        /// episodes.parquet tables (a run in progress: its episodes.parts folder), .mcap recordings
+        /// and ZSON eval_metrics.json files.
         #[arg(required = true, value_name = "FILE")]
         files: Vec<PathBuf>,
         /// Folder for the pictures.

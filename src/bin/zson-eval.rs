@@ -116,7 +116,9 @@ struct Args {
     #[arg(long, default_value = "concept")]
     goal_encoder: String,
 
-    /// Folder for episodes.parquet and summary.json.
+    /// Folder for episodes.parquet and summary.json. While the run goes the table is the
+    /// dataset folder episodes.parts (one part file per 64 episodes, read by polars, pyarrow,
+    /// pandas and zson-analyze as one table), compacted into episodes.parquet at the end.
     #[arg(long, value_name = "DIR", default_value = "recordings")]
     out: PathBuf,
 }

@@ -82,7 +82,7 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
     let Some(table_path) = opts.table_path() else {
         bail!("--resume needs the run's --out folder (its episodes.parquet lists what is done)");
     };
-    if !table_path.exists() {
+    if !table::table_exists(&table_path) {
         // Nothing was completed (or the run never started): start from the beginning.
         return Ok(RunSinks {
             inner: Sinks::create(opts)?,

@@ -98,17 +98,14 @@ impl Sinks {
         let table = match opts.table_path() {
             Some(p) => {
                 create_parent(&p, "--out")?;
-                // A stale table from an earlier run would look like this run's.
+                let mut w = TableWriter::new(&p).with_run(opts.run_options_text());
+                // A stale table from an earlier run would look like this run's: starting
+                // replaces it with this run's (empty) parts.
                 if !keep_table {
-                    match std::fs::remove_file(&p) {
-                        Ok(()) => {}
-                        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                        Err(e) => {
-                            return Err(e).with_context(|| format!("--out: {}", p.display()));
-                        }
-                    }
+                    w.start(Vec::new())
+                        .with_context(|| format!("--out: {}", p.display()))?;
                 }
-                Some(TableWriter::new(&p, Vec::new())?.with_run(opts.run_options_text()))
+                Some(w)
             }
             None => None,
         };
@@ -125,15 +122,11 @@ impl Sinks {
         self.mcap.as_mut()
     }
 
-    /// Sets the table's rows (for resuming) and writes it.
+    /// Starts the table with the rows of the completed episodes (for resuming).
     pub fn set_rows(&mut self, rows: Vec<EpisodeRow>) -> Result<()> {
         if let Some(w) = &mut self.table {
-            let mut fresh = TableWriter::new(w.path(), rows)?;
-            if let Some(run) = w.run() {
-                fresh = fresh.with_run(run);
-            }
-            *w = fresh;
-            w.write()?;
+            w.start(rows)
+                .with_context(|| format!("--resume: {}", w.parts().display()))?;
         }
         Ok(())
     }

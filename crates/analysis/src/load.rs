@@ -12,7 +12,7 @@ use zson_record::table::{self, EpisodeRow};
 pub enum LoadError {
     /// A file zson-analyze does not read.
     #[error(
-        "{0}: expected an episodes.parquet table, an .mcap recording or ZSON's eval_metrics.json"
+        "{0}: expected an episodes.parquet table (or the episodes.parts folder of a run in progress), an .mcap recording or ZSON's eval_metrics.json"
     )]
     Kind(PathBuf),
     /// ZSON's `eval_metrics.json` could not be read.
@@ -60,7 +60,8 @@ pub fn load_file(path: &Path, label: Option<&str>) -> Result<Loaded, LoadError> 
     let mut cut = None;
     let mut missing = Vec::new();
     let rows = match path.extension().and_then(|e| e.to_str()) {
-        Some("parquet") => table::read_table(path)?,
+        // A run in progress: its dataset folder, or its table's path before the table is there.
+        Some("parquet" | "parts") => table::read_table(path)?,
         Some("mcap") => {
             let mut eps = McapEpisodes::open(path, ReadOptions::default())?;
             let mut rows = Vec::new();
@@ -98,4 +99,47 @@ pub fn episodes(files: &[(String, Vec<EpisodeRow>)]) -> Result<DataFrame, LoadEr
         return Ok(table::to_frame(&[])?);
     }
     Ok(concat(frames, UnionArgs::default())?.collect()?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zson_record::fixture;
+    use zson_record::table::TableWriter;
+
+    #[test]
+    fn a_run_in_progress_loads_from_its_folder_or_its_table_s_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("myrun");
+        std::fs::create_dir(&run).unwrap();
+        let path = run.join("episodes.parquet");
+        let mut w = TableWriter::new(&path);
+        w.start(Vec::new()).unwrap();
+        let rows: Vec<EpisodeRow> = (0..3)
+            .map(|i| EpisodeRow::of(&fixture::episode("synth/val/0", i, 2), u64::from(i)))
+            .collect();
+        for r in &rows {
+            w.push(r.clone()).unwrap();
+        }
+        for p in [path.clone(), w.parts().to_path_buf()] {
+            let l = load_file(&p, None).unwrap();
+            assert_eq!(
+                (l.run.as_str(), &l.rows),
+                ("myrun", &rows),
+                "{}",
+                p.display()
+            );
+        }
+        let e = load_file(&run.join("nothing.parts"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nothing.parts"), "{e}");
+        let e = load_file(&run.join("notes.txt"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("notes.txt: expected an episodes.parquet table"),
+            "{e}"
+        );
+    }
 }

@@ -72,9 +72,9 @@ impl EpisodeSink for TableWriter {
         Ok(self.push(EpisodeRow::of(ep, run_index))?)
     }
 
-    /// The table is whole after every episode: nothing is left to close.
+    /// Compacts the run's parts into the table file.
     fn finish(self: Box<Self>) -> Result<(), SinkError> {
-        Ok(())
+        Ok(TableWriter::finish(*self)?)
     }
 }
 
@@ -88,7 +88,11 @@ mod tests {
         let sinks: Vec<Box<dyn EpisodeSink>> = vec![
             Box::new(RrdWriter::create(&dir.path().join("r.rrd"), "zson_test").unwrap()),
             Box::new(McapWriter::create(&dir.path().join("r.mcap")).unwrap()),
-            Box::new(TableWriter::new(&dir.path().join("r.parquet"), Vec::new()).unwrap()),
+            Box::new({
+                let mut w = TableWriter::new(&dir.path().join("r.parquet"));
+                w.start(Vec::new()).unwrap();
+                w
+            }),
         ];
         let eps: Vec<EpisodeRecord> = (0..2)
             .map(|i| crate::fixture::episode("synth/val/0", i, 3))
