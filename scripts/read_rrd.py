@@ -11,8 +11,8 @@ Prints JSON:
    "steps": [...],                          # union of `step` values of the entities below, sorted
    "rgb_sizes", "rgb_sha256",               # EncodedImage:blob at world/agent/camera/rgb
    "translations", "rotations",             # Transform3D at world/agent ([x,y,z], [x,y,z,w])
-   "reward", "distance_to_goal", "goal_similarity", "angle_to_goal",  # Scalars at metrics/*
-   "goal_visible", "value",
+   NAME...,                                 # Scalars at metrics/NAME: every series step field
+                                            # (reward, distance_to_goal, goal_visible, ...)
    "action_probs",                          # BarChart:values at policy/action_probs (the tensor's buffer)
    "reward_terms",                          # the Scalars batch at reward_terms, a list a step
    "actions",                               # TextLog:text at actions
@@ -39,17 +39,14 @@ PROPERTIES = "/__properties"
 RGB = ("/world/agent/camera/rgb", "EncodedImage:blob")
 TRANSLATION = ("/world/agent", "Transform3D:translation")
 ROTATION = ("/world/agent", "Transform3D:quaternion")
-REWARD = ("/metrics/reward", "Scalars:scalars")
-DIST = ("/metrics/distance_to_goal", "Scalars:scalars")
-SIM = ("/metrics/goal_similarity", "Scalars:scalars")
-ANGLE = ("/metrics/angle_to_goal", "Scalars:scalars")
 TERMS = ("/reward_terms", "Scalars:scalars")
 TERM_NAMES = ("/reward_terms", "SeriesLines:names")
 ACTIONS = ("/actions", "TextLog:text")
 GOAL_IMAGE = ("/episode/goal_image", "EncodedImage:blob")
-VISIBLE = ("/metrics/goal_visible", "Scalars:scalars")
-VALUE = ("/metrics/value", "Scalars:scalars")
 PROBS = ("/policy/action_probs", "BarChart:values")
+# Series step fields are logged at /metrics/<field name>; they are found, not listed.
+SERIES_ROOT = "/metrics/"
+SCALARS = "Scalars:scalars"
 
 
 def _column(rb: pa.RecordBatch, component: str) -> pa.Array | None:
@@ -140,7 +137,10 @@ def read_columns(
 
 def episode(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> dict[str, Any]:
     """The step fields of one recording, aligned with its sorted `step` values."""
-    wanted = [RGB, TRANSLATION, ROTATION, REWARD, DIST, SIM, ANGLE, TERMS, ACTIONS, VISIBLE, VALUE, PROBS]
+    series = sorted(
+        {c.entity_path for c in _stream(reader, entry) if c.entity_path.startswith(SERIES_ROOT)}
+    )
+    wanted = [RGB, TRANSLATION, ROTATION, TERMS, ACTIONS, PROBS] + [(e, SCALARS) for e in series]
     cols = read_columns(reader, entry, wanted)
     steps = sorted(set().union(*(cols[w].keys() for w in wanted)))
 
@@ -159,12 +159,7 @@ def episode(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> dict[str, Any]:
         "rgb_sha256": [hashlib.sha256(b).hexdigest() if b is not None else None for b in blobs],
         "translations": first(TRANSLATION),
         "rotations": first(ROTATION),
-        "reward": first(REWARD),
-        "distance_to_goal": first(DIST),
-        "goal_similarity": first(SIM),
-        "angle_to_goal": first(ANGLE),
-        "goal_visible": first(VISIBLE),
-        "value": first(VALUE),
+        **{e[len(SERIES_ROOT):]: first((e, SCALARS)) for e in series},
         "reward_terms": whole(TERMS),
         # A BarChart's values are one tensor a row: its flat buffer.
         "action_probs": [c[0]["buffer"] if c else None for c in whole(PROBS)],

@@ -209,57 +209,149 @@ pub struct CameraInfo {
     pub mount_height: f32,
 }
 
-/// One step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StepRecord {
+/// How the `.rrd` shows a step field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shown {
+    /// A time series at `metrics/<name>`, at every step where [`StepField::series`] gives a
+    /// value: `rrd::log` logs it, the layout's metrics view shows it, `scripts/read_rrd.py` reads
+    /// it back, with nothing written for the field itself.
+    Series,
+    /// As [`Shown::Series`], for image goals only (an object goal has no heading).
+    ImageGoalSeries,
+    /// Drawn by `rrd::log` its own way (poses, images, the action log, bar charts), at the entity
+    /// `rrd::paths::DRAWN` names.
+    Drawn,
+}
+
+/// A step field as every sink sees it, declared once with [`StepRecord`]'s field.
+#[derive(Debug, Clone, Copy)]
+pub struct StepField {
+    /// The field's name: its JSON key, and for a series the last part of its entity.
+    pub name: &'static str,
+    /// The JSON schema of its value in the MCAP `/step` message (`None`: not in the JSON; images
+    /// go on their own topics).
+    pub json: Option<&'static str>,
+    /// Whether every `/step` message has it.
+    pub required: bool,
+    /// How the `.rrd` shows it.
+    pub shown: Shown,
+    /// Its value at a step as a series point, for [`Shown::Series`] and
+    /// [`Shown::ImageGoalSeries`] fields (`None` at a step without a finite value).
+    pub series: Option<SeriesValue>,
+}
+
+/// A series field's value at a step (`None` where it has no finite value).
+pub type SeriesValue = fn(&StepRecord) -> Option<f64>;
+
+/// A step field's value as a point of a time series.
+trait AsSeries {
+    fn series(&self) -> Option<f64>;
+}
+
+impl AsSeries for f32 {
+    fn series(&self) -> Option<f64> {
+        self.is_finite().then_some(f64::from(*self))
+    }
+}
+
+impl AsSeries for Option<f32> {
+    fn series(&self) -> Option<f64> {
+        self.as_ref().and_then(AsSeries::series)
+    }
+}
+
+/// Declares [`StepRecord`] and [`STEP_FIELDS`] from one list. Each field: its doc and serde
+/// attributes, `name: Type`, its JSON schema (a string) or `none`, `required` or `optional`, and
+/// how the `.rrd` shows it (`series`, `image_goal_series` or `drawn`).
+macro_rules! step_fields {
+    (@json none) => { None };
+    (@json $schema:literal) => { Some($schema) };
+    (@required required) => { true };
+    (@required optional) => { false };
+    (@shown series) => { Shown::Series };
+    (@shown image_goal_series) => { Shown::ImageGoalSeries };
+    (@shown drawn) => { Shown::Drawn };
+    (@series drawn, $name:ident) => { None };
+    (@series $shown:ident, $name:ident) => {
+        Some(|s: &StepRecord| AsSeries::series(&s.$name))
+    };
+    ($($(#[$attr:meta])* $name:ident: $ty:ty, $json:tt, $required:ident, $shown:ident;)*) => {
+        /// One step. Its fields are declared with [`STEP_FIELDS`], from which the MCAP `/step`
+        /// schema and the `.rrd`'s series follow.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct StepRecord {
+            $($(#[$attr])* pub $name: $ty,)*
+        }
+
+        /// Every field of [`StepRecord`], in order.
+        pub const STEP_FIELDS: &[StepField] = &[$(StepField {
+            name: stringify!($name),
+            json: step_fields!(@json $json),
+            required: step_fields!(@required $required),
+            shown: step_fields!(@shown $shown),
+            series: step_fields!(@series $shown, $name),
+        },)*];
+    };
+}
+
+step_fields! {
     /// Episode id.
-    pub episode_id: String,
+    episode_id: String, r#"{"type": "string"}"#, required, drawn;
     /// Step number: 0 is the observation after reset, k the state after the k-th action.
-    pub step: u32,
+    step: u32, r#"{"type": "integer"}"#, required, drawn;
     /// Position `[x, y, z]`.
-    pub position: [f32; 3],
+    position: [f32; 3],
+    r#"{"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}"#,
+    required, drawn;
     /// Rotation `[x, y, z, w]`.
-    pub rotation: [f32; 4],
+    rotation: [f32; 4],
+    r#"{"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}"#,
+    required, drawn;
     /// Action taken to reach this step (None at step 0).
-    pub action: Option<u8>,
+    action: Option<u8>,
+    r#"{"type": ["integer", "null"], "description": "0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT"}"#,
+    optional, drawn;
     /// Action name.
     #[serde(default)]
-    pub action_name: Option<String>,
+    action_name: Option<String>, r#"{"type": ["string", "null"]}"#, optional, drawn;
     /// Reward received for that action.
-    pub reward: f32,
+    reward: f32, r#"{"type": "number"}"#, required, series;
     /// Reward terms, in the order of [`REWARD_TERMS`].
     #[serde(default)]
-    pub reward_terms: [f32; 5],
+    reward_terms: [f32; 5],
+    r#"{"type": "array", "items": {"type": "number"}, "description": "success, angle_success, progress, angle_progress, slack"}"#,
+    optional, drawn;
     /// Geodesic distance to goal.
     #[serde(deserialize_with = "infinite_if_null")]
-    pub distance_to_goal: f32,
+    distance_to_goal: f32, r#"{"type": ["number", "null"]}"#, required, series;
     /// Angle to goal heading (ImageNav), radians.
     #[serde(default)]
-    pub angle_to_goal: f32,
+    angle_to_goal: f32, r#"{"type": "number"}"#, optional, image_goal_series;
     /// The action hit an obstacle.
     #[serde(default)]
-    pub collided: bool,
+    collided: bool, r#"{"type": "boolean"}"#, optional, drawn;
     /// Fraction of the image showing the goal.
     #[serde(default)]
-    pub goal_visible: Option<f32>,
+    goal_visible: Option<f32>, r#"{"type": ["number", "null"]}"#, optional, series;
     /// The room the agent is in.
     #[serde(default)]
-    pub room: Option<String>,
+    room: Option<String>, r#"{"type": ["string", "null"]}"#, optional, drawn;
     /// Goal–observation similarity from the goal encoder.
     #[serde(default)]
-    pub goal_similarity: Option<f32>,
+    goal_similarity: Option<f32>, r#"{"type": ["number", "null"]}"#, optional, series;
     /// Policy action probabilities.
     #[serde(default)]
-    pub action_probs: Option<[f32; 4]>,
+    action_probs: Option<[f32; 4]>,
+    r#"{"type": ["array", "null"], "items": {"type": "number"}}"#, optional, drawn;
     /// Policy value estimate.
     #[serde(default)]
-    pub value: Option<f32>,
+    value: Option<f32>, r#"{"type": ["number", "null"]}"#, optional, series;
     /// The ego RGB image.
     #[serde(skip)]
-    pub rgb: Option<ImageData>,
+    rgb: Option<ImageData>, none, optional, drawn;
     /// The depth image, when recorded.
     #[serde(skip)]
-    pub depth: Option<ImageData>,
+    depth: Option<ImageData>, none, optional, drawn;
 }
 
 /// JSON has no infinity: serde writes an unreachable goal's infinite distance as `null`, and
@@ -281,61 +373,73 @@ pub const REWARD_TERMS: [&str; 5] = [
     "slack",
 ];
 
-/// How an episode ended, with its metrics under Habitat's names.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeOutcome {
-    /// Scene id.
-    pub scene_id: String,
-    /// Episode id.
-    pub episode_id: String,
-    /// 1.0 for success.
-    pub success: f32,
-    /// ImageNav: 1.0 when the heading was also within the goal's angle (0 for ObjectNav).
-    #[serde(default)]
-    pub angle_success: f32,
-    /// SPL.
-    pub spl: f32,
-    /// SoftSPL.
-    #[serde(default)]
-    pub soft_spl: f32,
-    /// Final geodesic distance to goal.
-    #[serde(default = "infinite", deserialize_with = "infinite_if_null")]
-    pub distance_to_goal: f32,
-    /// Final angle to the goal heading (ImageNav), radians.
-    #[serde(default)]
-    pub angle_to_goal: f32,
-    /// Collisions.
-    #[serde(rename = "collisions.count")]
-    #[serde(default)]
-    pub collisions: u32,
-    /// Number of actions.
-    #[serde(default)]
-    pub num_steps: u32,
-    /// Walked path length, metres.
-    #[serde(default)]
-    pub path_length: f32,
-    /// How it ended; `None` where a producer did not say (written as `"success"`,
-    /// `"stopped_outside"` or `"step_limit"`).
-    #[serde(default)]
-    pub outcome: Option<Outcome>,
+/// A metric's value as its outcome field's type (exact for values that came from that type).
+trait FromMetric {
+    fn from_metric(v: f64) -> Self;
 }
 
-impl EpisodeOutcome {
-    /// The value of `metric` (exact for every field: f32 and u32 both fit an f64).
-    pub fn metric(&self, metric: Metric) -> f64 {
-        match metric {
-            Metric::Success => f64::from(self.success),
-            Metric::AngleSuccess => f64::from(self.angle_success),
-            Metric::Spl => f64::from(self.spl),
-            Metric::SoftSpl => f64::from(self.soft_spl),
-            Metric::DistanceToGoal => f64::from(self.distance_to_goal),
-            Metric::AngleToGoal => f64::from(self.angle_to_goal),
-            Metric::Collisions => f64::from(self.collisions),
-            Metric::NumSteps => f64::from(self.num_steps),
-            Metric::PathLength => f64::from(self.path_length),
-        }
+impl FromMetric for f32 {
+    fn from_metric(v: f64) -> Self {
+        v as f32
     }
 }
+
+impl FromMetric for u32 {
+    fn from_metric(v: f64) -> Self {
+        // Saturating: a missing value (NaN) reads as 0.
+        v as u32
+    }
+}
+
+/// Declares [`EpisodeOutcome`] with a field for each metric of `zson_sim::with_metrics!`.
+macro_rules! episode_outcome {
+    ($($(#[$doc:meta])* $variant:ident, $field:ident: $ty:ty, $name:literal, $label:literal,
+       $kind:ident, $json:literal, [$(#[$serde:meta])*];)*) => {
+        /// How an episode ended, with its metrics under Habitat's names (one field a
+        /// [`Metric`], in [`Metric::ALL`]'s order).
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub struct EpisodeOutcome {
+            /// Scene id.
+            pub scene_id: String,
+            /// Episode id.
+            pub episode_id: String,
+            $($(#[$doc])* #[serde(rename = $name)] $(#[$serde])* pub $field: $ty,)*
+            /// How it ended; `None` where a producer did not say (written as `"success"`,
+            /// `"stopped_outside"` or `"step_limit"`).
+            #[serde(default)]
+            pub outcome: Option<Outcome>,
+        }
+
+        impl EpisodeOutcome {
+            /// The outcome of episode `episode_id` of `scene_id` with every metric 0 and no
+            /// outcome, for readers to fill in.
+            pub fn zeroed(scene_id: String, episode_id: String) -> Self {
+                Self {
+                    scene_id,
+                    episode_id,
+                    $($field: FromMetric::from_metric(0.0),)*
+                    outcome: None,
+                }
+            }
+
+            /// The value of `metric` (exact for every field: f32 and u32 both fit an f64).
+            pub fn metric(&self, metric: Metric) -> f64 {
+                match metric {
+                    $(Metric::$variant => f64::from(self.$field),)*
+                }
+            }
+
+            /// Sets `metric` to `v`, as its field's type (a count saturates; NaN is 0).
+            pub fn set_metric(&mut self, metric: Metric, v: f64) {
+                match metric {
+                    $(Metric::$variant => self.$field = FromMetric::from_metric(v),)*
+                }
+            }
+        }
+    };
+}
+
+zson_sim::with_metrics!(episode_outcome);
 
 /// One whole episode: what every sink writes and every reader returns.
 #[derive(Debug, Clone, PartialEq)]

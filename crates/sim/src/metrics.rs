@@ -1,60 +1,109 @@
 //! The per-episode metrics, under Habitat's names ([`Metric`]). This module is the one definition
 //! of SPL and SoftSPL that zson uses (analysis recomputes nothing differently).
 
-/// An episode metric, under Habitat's name: the one list the episode table, the MCAP schema,
-/// the analysis and the programs take their metrics from. The formulas of the two that are not
-/// read off the episode directly are [`spl`] and [`soft_spl`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum Metric {
-    /// 1 when STOP was called inside the success area.
-    Success,
-    /// ImageNav: success with the heading within the angle threshold.
-    AngleSuccess,
-    /// Success weighted by path length ([`spl`]).
-    Spl,
-    /// Progress weighted by path length ([`soft_spl`]).
-    SoftSpl,
-    /// Geodesic distance to the goal at the end, metres.
-    DistanceToGoal,
-    /// ImageNav: angle between agent and goal headings at the end, radians.
-    AngleToGoal,
-    /// Number of collisions.
-    Collisions,
-    /// Number of actions taken.
-    NumSteps,
-    /// Walked path length, metres.
-    PathLength,
+/// The episode metrics, declared once, handed to `$callback!`: a macro that declares what
+/// follows from them (this module's [`Metric`]; zson-record's `EpisodeOutcome` fields with its
+/// `metric` and `set_metric`). Each: doc, variant, the outcome's field and type, Habitat's name
+/// (every file's), the label tables print, its [`MetricKind`], the JSON schema of its value in
+/// files, and serde attributes of the outcome's field. Adding a metric is a line here and its
+/// computation (`task::Env::step`, then the eval's outcome).
+#[macro_export]
+macro_rules! with_metrics {
+    ($callback:ident) => {
+        $callback! {
+            /// 1 when STOP was called inside the success area.
+            Success, success: f32, "success", "SR (%)", Rate, r#"{"type": "number"}"#, [];
+            /// ImageNav: success with the heading within the angle threshold (0 for ObjectNav).
+            AngleSuccess, angle_success: f32, "angle_success", "angle SR (%)", Rate,
+            r#"{"type": "number"}"#, [#[serde(default)]];
+            /// Success weighted by path length (`metrics::spl`).
+            Spl, spl: f32, "spl", "SPL", Measure, r#"{"type": "number"}"#, [];
+            /// Progress weighted by path length (`metrics::soft_spl`).
+            SoftSpl, soft_spl: f32, "soft_spl", "SoftSPL", Measure, r#"{"type": "number"}"#,
+            [#[serde(default)]];
+            /// Geodesic distance to the goal at the end, metres (infinite when unreachable; JSON
+            /// writes it as null).
+            DistanceToGoal, distance_to_goal: f32, "distance_to_goal", "dist_goal", Measure,
+            r#"{"type": ["number", "null"]}"#,
+            [#[serde(default = "infinite", deserialize_with = "infinite_if_null")]];
+            /// ImageNav: angle between agent and goal headings at the end, radians.
+            AngleToGoal, angle_to_goal: f32, "angle_to_goal", "angle_goal", Measure,
+            r#"{"type": "number"}"#, [#[serde(default)]];
+            /// Number of collisions.
+            Collisions, collisions: u32, "collisions.count", "collisions", Count,
+            r#"{"type": "integer"}"#, [#[serde(default)]];
+            /// Number of actions taken.
+            NumSteps, num_steps: u32, "num_steps", "steps", Count, r#"{"type": "integer"}"#,
+            [#[serde(default)]];
+            /// Walked path length, metres.
+            PathLength, path_length: f32, "path_length", "path", Measure,
+            r#"{"type": "number"}"#, [#[serde(default)]];
+        }
+    };
 }
 
-impl Metric {
-    /// Every metric, in the episode table's column order.
-    pub const ALL: [Metric; 9] = [
-        Metric::Success,
-        Metric::AngleSuccess,
-        Metric::Spl,
-        Metric::SoftSpl,
-        Metric::DistanceToGoal,
-        Metric::AngleToGoal,
-        Metric::Collisions,
-        Metric::NumSteps,
-        Metric::PathLength,
-    ];
+/// What a metric's values are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MetricKind {
+    /// 0 or 1 an episode; tables show its mean as a percentage.
+    Rate,
+    /// A real-valued measure.
+    Measure,
+    /// A count (integer columns).
+    Count,
+}
 
-    /// Habitat's name, as every file writes it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Metric::Success => "success",
-            Metric::AngleSuccess => "angle_success",
-            Metric::Spl => "spl",
-            Metric::SoftSpl => "soft_spl",
-            Metric::DistanceToGoal => "distance_to_goal",
-            Metric::AngleToGoal => "angle_to_goal",
-            Metric::Collisions => "collisions.count",
-            Metric::NumSteps => "num_steps",
-            Metric::PathLength => "path_length",
+/// Declares [`Metric`] from [`with_metrics!`]'s list.
+macro_rules! declare_metric {
+    ($($(#[$doc:meta])* $variant:ident, $field:ident: $ty:ty, $name:literal, $label:literal,
+       $kind:ident, $json:literal, [$(#[$serde:meta])*];)*) => {
+        /// An episode metric, under Habitat's name: the one list the episode table, the MCAP
+        /// schema, the analysis and the programs take their metrics from (declared in
+        /// [`with_metrics!`]). The formulas of the two that are not read off the episode directly
+        /// are [`spl`] and [`soft_spl`].
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        pub enum Metric {
+            $($(#[$doc])* $variant,)*
         }
-    }
 
+        impl Metric {
+            /// Every metric, in the episode table's column order.
+            pub const ALL: [Metric; [$($name),*].len()] = [$(Metric::$variant),*];
+
+            /// Habitat's name, as every file writes it.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Metric::$variant => $name,)*
+                }
+            }
+
+            /// The column head tables print ("SR (%)" for success, shown as a percentage).
+            pub fn label(self) -> &'static str {
+                match self {
+                    $(Metric::$variant => $label,)*
+                }
+            }
+
+            /// What its values are.
+            pub fn kind(self) -> MetricKind {
+                match self {
+                    $(Metric::$variant => MetricKind::$kind,)*
+                }
+            }
+
+            /// The JSON schema of its value in files (the MCAP `/episode` message).
+            pub fn json_schema(self) -> &'static str {
+                match self {
+                    $(Metric::$variant => $json,)*
+                }
+            }
+        }
+    };
+}
+
+with_metrics!(declare_metric);
+
+impl Metric {
     /// The metric a name names.
     pub fn from_name(name: &str) -> Option<Metric> {
         Metric::ALL.into_iter().find(|m| m.name() == name)
@@ -62,27 +111,12 @@ impl Metric {
 
     /// Whether the metric counts (integer columns), rather than measures.
     pub fn is_count(self) -> bool {
-        matches!(self, Metric::Collisions | Metric::NumSteps)
-    }
-
-    /// The column head tables print ("SR (%)" for success, shown as a percentage).
-    pub fn label(self) -> &'static str {
-        match self {
-            Metric::Success => "SR (%)",
-            Metric::AngleSuccess => "angle SR (%)",
-            Metric::Spl => "SPL",
-            Metric::SoftSpl => "SoftSPL",
-            Metric::DistanceToGoal => "dist_goal",
-            Metric::AngleToGoal => "angle_goal",
-            Metric::Collisions => "collisions",
-            Metric::NumSteps => "steps",
-            Metric::PathLength => "path",
-        }
+        self.kind() == MetricKind::Count
     }
 
     /// Whether tables show it as a percentage.
     pub fn is_rate(self) -> bool {
-        matches!(self, Metric::Success | Metric::AngleSuccess)
+        self.kind() == MetricKind::Rate
     }
 }
 

@@ -6,7 +6,8 @@ use foxglove::messages as fg;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-use crate::schema::{EpisodeOutcome, EpisodeStart};
+use crate::schema::{EpisodeOutcome, EpisodeStart, STEP_FIELDS};
+use zson_sim::metrics::Metric;
 
 /// Simulated time of one step, nanoseconds.
 pub const STEP_NS: u64 = 100_000_000;
@@ -65,8 +66,26 @@ pub enum EpisodeMessage {
     End(EpisodeOutcome),
 }
 
-/// JSON schema of `/episode`.
-pub const EPISODE_SCHEMA: &str = r#"{
+/// JSON schema of `/episode`: the start's fields, then each [`Metric`] under its name with its
+/// value's schema, then the outcome.
+pub fn episode_schema() -> &'static str {
+    static SCHEMA: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+        let metrics: String = Metric::ALL
+            .iter()
+            .map(|m| format!("    \"{}\": {},\n", m.name(), m.json_schema()))
+            .collect();
+        format!(
+            "{EPISODE_SCHEMA_HEAD}\n{metrics}{}",
+            r#"    "outcome": {"enum": ["success", "stopped_outside", "step_limit"]}
+  }
+}"#
+        )
+    });
+    &SCHEMA
+}
+
+/// The `/episode` schema up to its metrics.
+const EPISODE_SCHEMA_HEAD: &str = r#"{
   "$schema": "https://json-schema.org/draft/2020-12/schema",
   "title": "zson.Episode",
   "description": "Episode start (event=start: metadata) or end (event=end: outcome and metrics under Habitat's names)",
@@ -94,47 +113,43 @@ pub const EPISODE_SCHEMA: &str = r#"{
     "shortest_path": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
     "goal_embedding": {"type": ["array", "null"], "items": {"type": "number"}},
     "map_origin": {"type": "array", "items": {"type": "number"}},
-    "map_pixels_per_metre": {"type": "number"},
-    "success": {"type": "number"},
-    "angle_success": {"type": "number"},
-    "spl": {"type": "number"},
-    "soft_spl": {"type": "number"},
-    "distance_to_goal": {"type": ["number", "null"]},
-    "angle_to_goal": {"type": "number"},
-    "collisions.count": {"type": "integer"},
-    "num_steps": {"type": "integer"},
-    "path_length": {"type": "number"},
-    "outcome": {"enum": ["success", "stopped_outside", "step_limit"]}
-  }
-}"#;
+    "map_pixels_per_metre": {"type": "number"},"#;
 
-/// JSON schema of `/step`.
-pub const STEP_SCHEMA: &str = r#"{
+/// JSON schema of `/step`: the scene id, which keys the step's episode with `episode_id`, then
+/// every [`STEP_FIELDS`] field the JSON carries, in order.
+pub fn step_schema() -> &'static str {
+    static SCHEMA: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+        let fields = STEP_FIELDS
+            .iter()
+            .filter_map(|f| f.json.map(|json| (f.name, json, f.required)));
+        let required: Vec<String> = std::iter::once("scene_id")
+            .chain(fields.clone().filter(|f| f.2).map(|f| f.0))
+            .map(|name| format!("\"{name}\""))
+            .collect();
+        let properties: Vec<String> = std::iter::once((
+            "scene_id",
+            r#"{"type": "string", "description": "with episode_id, the key of the step's episode"}"#,
+        ))
+        .chain(fields.map(|f| (f.0, f.1)))
+        .map(|(name, json)| format!("    \"{name}\": {json}"))
+        .collect();
+        format!(
+            r#"{{
   "$schema": "https://json-schema.org/draft/2020-12/schema",
   "title": "zson.Step",
   "description": "One step: step 0 is the observation after reset, step k the state after the k-th action",
   "type": "object",
-  "required": ["scene_id", "episode_id", "step", "position", "rotation", "reward", "distance_to_goal"],
-  "properties": {
-    "scene_id": {"type": "string", "description": "with episode_id, the key of the step's episode"},
-    "episode_id": {"type": "string"},
-    "step": {"type": "integer"},
-    "position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
-    "rotation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
-    "action": {"type": ["integer", "null"], "description": "0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT"},
-    "action_name": {"type": ["string", "null"]},
-    "reward": {"type": "number"},
-    "reward_terms": {"type": "array", "items": {"type": "number"}, "description": "success, angle_success, progress, angle_progress, slack"},
-    "distance_to_goal": {"type": ["number", "null"]},
-    "angle_to_goal": {"type": "number"},
-    "collided": {"type": "boolean"},
-    "goal_visible": {"type": ["number", "null"]},
-    "room": {"type": ["string", "null"]},
-    "goal_similarity": {"type": ["number", "null"]},
-    "action_probs": {"type": ["array", "null"], "items": {"type": "number"}},
-    "value": {"type": ["number", "null"]}
-  }
-}"#;
+  "required": [{}],
+  "properties": {{
+{}
+  }}
+}}"#,
+            required.join(", "),
+            properties.join(",\n")
+        )
+    });
+    &SCHEMA
+}
 
 /// Errors of the MCAP sink and reader.
 #[derive(Debug, thiserror::Error)]
@@ -180,8 +195,8 @@ pub(super) fn channel_schema(topic: &str) -> Option<(String, String, Vec<u8>, &'
         schema.map(|s| (s.name, s.encoding, s.data.into_owned(), "protobuf"))
     };
     match topic {
-        topics::EPISODE => json("zson.Episode", EPISODE_SCHEMA),
-        topics::STEP => json("zson.Step", STEP_SCHEMA),
+        topics::EPISODE => json("zson.Episode", episode_schema()),
+        topics::STEP => json("zson.Step", step_schema()),
         topics::RGB | topics::MAP | topics::GOAL_IMAGE => proto(fg::CompressedImage::get_schema()),
         topics::RGB_RAW | topics::DEPTH => proto(fg::RawImage::get_schema()),
         topics::CALIBRATION => proto(fg::CameraCalibration::get_schema()),
@@ -194,13 +209,12 @@ pub(super) fn channel_schema(topic: &str) -> Option<(String, String, Vec<u8>, &'
 #[cfg(test)]
 mod tests {
     use super::*;
-    use zson_sim::metrics::Metric;
 
     #[test]
     fn the_step_schema_has_every_step_field_and_no_other() {
         // The /step message is the StepRecord's JSON (images go on their own topics) with the
         // scene id: a field added to StepRecord without the schema, or the other way, fails here.
-        let schema: serde_json::Value = serde_json::from_str(STEP_SCHEMA).unwrap();
+        let schema: serde_json::Value = serde_json::from_str(step_schema()).unwrap();
         let declared: std::collections::BTreeSet<String> = schema["properties"]
             .as_object()
             .unwrap()
@@ -218,7 +232,7 @@ mod tests {
 
     #[test]
     fn the_episode_schema_names_every_metric() {
-        let schema: serde_json::Value = serde_json::from_str(EPISODE_SCHEMA).unwrap();
+        let schema: serde_json::Value = serde_json::from_str(episode_schema()).unwrap();
         let text = schema.to_string();
         for m in Metric::ALL {
             assert!(

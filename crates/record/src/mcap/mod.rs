@@ -14,8 +14,8 @@ pub mod writer;
 pub use copy::copy_episodes;
 pub use decode::ReadOptions;
 pub use format::{
-    EPISODE_GAP_NS, EPISODE_SCHEMA, EpisodeMessage, HOUSE_ENTITY, McapError, STEP_NS, STEP_SCHEMA,
-    frames, topics,
+    EPISODE_GAP_NS, EpisodeMessage, HOUSE_ENTITY, McapError, STEP_NS, episode_schema, frames,
+    step_schema, topics,
 };
 pub use raw::{RawMessage, RawMessages};
 pub use reader::{McapEpisodes, read_episodes};

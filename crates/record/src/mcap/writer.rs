@@ -466,7 +466,7 @@ fn scene_update(start: &EpisodeStart, t: u64) -> fg::SceneUpdate {
 mod tests {
     use super::*;
     use crate::fixture;
-    use crate::mcap::{EPISODE_SCHEMA, STEP_SCHEMA};
+    use crate::mcap::{episode_schema, step_schema};
 
     fn keys(v: &serde_json::Value) -> Vec<String> {
         v.as_object().unwrap().keys().cloned().collect()
@@ -475,7 +475,7 @@ mod tests {
     #[test]
     fn json_schemas_name_every_field_written() {
         let ep = fixture::episode("s/0", 0, 2);
-        let step_schema: serde_json::Value = serde_json::from_str(STEP_SCHEMA).unwrap();
+        let step_schema: serde_json::Value = serde_json::from_str(step_schema()).unwrap();
         let props = &step_schema["properties"];
         let step = StepMessage {
             scene_id: &ep.start.scene_id,
@@ -491,7 +491,7 @@ mod tests {
                 "/step field {k} missing from its schema"
             );
         }
-        let ep_schema: serde_json::Value = serde_json::from_str(EPISODE_SCHEMA).unwrap();
+        let ep_schema: serde_json::Value = serde_json::from_str(episode_schema()).unwrap();
         let props = &ep_schema["properties"];
         for msg in [
             EpisodeMessage::Start(Box::new(ep.start.clone())),

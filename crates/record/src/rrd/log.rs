@@ -4,7 +4,9 @@ use rerun::{AsComponents, EntityPath, StoreId, TimePoint};
 
 use super::paths;
 use super::transport::{ChunkLog, Message, store_info};
-use crate::schema::{EpisodeRecord, EpisodeStart, ImageData, REWARD_TERMS};
+use crate::schema::{
+    EpisodeRecord, EpisodeStart, ImageData, REWARD_TERMS, STEP_FIELDS, SeriesValue, Shown,
+};
 
 /// The recording name: what the viewer's recording list shows.
 pub fn recording_name(ep: &EpisodeRecord) -> String {
@@ -261,6 +263,10 @@ fn log_episode(log: &mut dyn Rows, ep: &EpisodeRecord) -> Result<(), String> {
     );
     // Only an image goal has a heading (ObjectNav's angle is always 0).
     let has_heading = start.goal_rotation.is_some();
+    let series: Vec<(String, SeriesValue, Shown)> = STEP_FIELDS
+        .iter()
+        .filter_map(|f| f.series.map(|get| (paths::series(f.name), get, f.shown)))
+        .collect();
     let mut prev: Option<[f32; 3]> = None;
     for s in &ep.steps {
         let t = Some(i64::from(s.step));
@@ -302,43 +308,20 @@ fn log_episode(log: &mut dyn Rows, ep: &EpisodeRecord) -> Result<(), String> {
                 .with_radii([4.0])
                 .with_colors([color(TRAIL)]),
         );
-        log.row(
-            paths::REWARD,
-            t,
-            &rerun::Scalars::single(f64::from(s.reward)),
-        );
+        // The series fields, each at `metrics/<name>` (the step-field declaration says which).
+        for (entity, get, shown) in &series {
+            if *shown == Shown::ImageGoalSeries && !has_heading {
+                continue;
+            }
+            if let Some(v) = get(s) {
+                log.row(entity, t, &rerun::Scalars::single(v));
+            }
+        }
         log.row(
             paths::REWARD_TERMS,
             t,
             &rerun::Scalars::new(s.reward_terms.map(f64::from)),
         );
-        if s.distance_to_goal.is_finite() {
-            log.row(
-                paths::DISTANCE,
-                t,
-                &rerun::Scalars::single(f64::from(s.distance_to_goal)),
-            );
-        }
-        if has_heading {
-            log.row(
-                paths::ANGLE,
-                t,
-                &rerun::Scalars::single(f64::from(s.angle_to_goal)),
-            );
-        }
-        if let Some(v) = s.goal_visible {
-            log.row(
-                paths::GOAL_VISIBLE,
-                t,
-                &rerun::Scalars::single(f64::from(v)),
-            );
-        }
-        if let Some(v) = s.goal_similarity {
-            log.row(paths::SIMILARITY, t, &rerun::Scalars::single(f64::from(v)));
-        }
-        if let Some(v) = s.value {
-            log.row(paths::VALUE, t, &rerun::Scalars::single(f64::from(v)));
-        }
         if let Some(p) = s.action_probs {
             log.row(paths::ACTION_PROBS, t, &rerun::BarChart::new(p.to_vec()));
         }

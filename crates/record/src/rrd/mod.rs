@@ -29,17 +29,47 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_step_field_has_an_entity() {
-        // StepRecord's fields: those its JSON holds, and the images it skips there.
-        let mut fields = crate::fixture::step_json_fields();
-        fields.extend(["rgb".to_string(), "depth".to_string()]);
-        fields.sort();
-        let mut listed: Vec<String> = paths::STEP_FIELDS
+    fn every_step_field_is_logged_where_the_tables_say() {
+        use crate::schema::{STEP_FIELDS, Shown};
+        // The drawn fields are those of the paths table; every series has its value.
+        let drawn: Vec<&str> = STEP_FIELDS
             .iter()
-            .map(|(f, _)| f.to_string())
+            .filter(|f| f.shown == Shown::Drawn)
+            .map(|f| f.name)
             .collect();
-        listed.sort();
-        assert_eq!(listed, fields);
+        assert_eq!(drawn, paths::DRAWN.map(|(f, _)| f));
+        for f in STEP_FIELDS {
+            assert_eq!(f.series.is_some(), f.shown != Shown::Drawn, "{}", f.name);
+        }
+        // An image-goal episode logs a row at every entity of both, at the step timeline.
+        let mut ep = fixture::episode("s/0", 0, 3);
+        ep.start.goal_rotation = Some([0.0, 0.0, 0.0, 1.0]);
+        for s in &mut ep.steps {
+            s.goal_similarity = Some(0.3);
+        }
+        let logged: std::collections::BTreeSet<EntityPath> = episode_messages("zson_test", &ep, 0)
+            .unwrap()
+            .iter()
+            .filter_map(|(m, _)| match m {
+                LogMsg::ArrowMsg(_, a) => {
+                    let c = Chunk::from_arrow_msg(a).unwrap();
+                    let timed = c.timelines().keys().any(|t| t.as_str() == paths::TIMELINE);
+                    timed.then(|| c.entity_path().clone())
+                }
+                _ => None,
+            })
+            .collect();
+        let entities = STEP_FIELDS
+            .iter()
+            .filter(|f| f.shown != Shown::Drawn)
+            .map(|f| paths::series(f.name))
+            .chain(paths::DRAWN.iter().skip(2).map(|(_, e)| e.to_string()));
+        for e in entities {
+            assert!(
+                logged.contains(&EntityPath::from(e.as_str())),
+                "{e} not logged"
+            );
+        }
     }
 
     use std::path::Path;

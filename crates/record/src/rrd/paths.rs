@@ -12,18 +12,6 @@ pub const DEPTH: &str = "world/agent/camera/depth";
 pub const AGENT: &str = "world/agent";
 /// The agent's camera (pinhole).
 pub const CAMERA: &str = "world/agent/camera";
-/// Reward a step.
-pub const REWARD: &str = "metrics/reward";
-/// Geodesic distance to the goal.
-pub const DISTANCE: &str = "metrics/distance_to_goal";
-/// Goal visible fraction.
-pub const GOAL_VISIBLE: &str = "metrics/goal_visible";
-/// Goal–observation similarity.
-pub const SIMILARITY: &str = "metrics/goal_similarity";
-/// The policy's value estimate.
-pub const VALUE: &str = "metrics/value";
-/// Angle to the goal's heading (ImageNav), radians.
-pub const ANGLE: &str = "metrics/angle_to_goal";
 /// The reward's terms, one series each (named by [`crate::schema::REWARD_TERMS`]).
 pub const REWARD_TERMS: &str = "reward_terms";
 /// The action log.
@@ -65,26 +53,25 @@ pub const OUTCOME: &str = "episode/outcome";
 /// The policy's action probabilities, a bar chart a step.
 pub const ACTION_PROBS: &str = "policy/action_probs";
 
-/// Where each step field of [`crate::schema::StepRecord`] is logged: the field's name, and its
-/// entity (the step itself is the [`TIMELINE`]). A test checks that every field is here and
-/// every entity is one of this table's; `scripts/read_rrd.py` reads them back.
-pub const STEP_FIELDS: [(&str, &str); 18] = [
+/// The entity of a series step field ([`crate::schema::Shown::Series`]): `metrics/<name>`.
+pub fn series(name: &str) -> String {
+    format!("{METRICS}/{name}")
+}
+
+/// Where each drawn step field ([`crate::schema::Shown::Drawn`]) is logged: the field's name, and
+/// its entity (the step itself is the [`TIMELINE`]). A test checks that these are exactly the
+/// drawn fields and that logging an episode writes each entity.
+pub const DRAWN: [(&str, &str); 12] = [
     ("episode_id", "(the recording's id)"),
     ("step", TIMELINE),
     ("position", AGENT),
     ("rotation", AGENT),
     ("action", ACTIONS),
     ("action_name", ACTIONS),
-    ("reward", REWARD),
     ("reward_terms", REWARD_TERMS),
-    ("distance_to_goal", DISTANCE),
-    ("angle_to_goal", ANGLE),
     ("collided", ACTIONS),
-    ("goal_visible", GOAL_VISIBLE),
     ("room", ACTIONS),
-    ("goal_similarity", SIMILARITY),
     ("action_probs", ACTION_PROBS),
-    ("value", VALUE),
     ("rgb", RGB),
     ("depth", DEPTH),
 ];

@@ -245,18 +245,19 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
     );
     let seed = u64s("seed")?;
     let geo = f32s("geodesic_distance")?;
-    let (success, angle_success, spl, soft_spl) = (
-        f32s("success")?,
-        f32s("angle_success")?,
-        f32s("spl")?,
-        f32s("soft_spl")?,
-    );
-    let (dist, angle) = (f32s("distance_to_goal")?, f32s("angle_to_goal")?);
-    let (collisions, steps, path) = (
-        u64s("collisions.count")?,
-        u64s("num_steps")?,
-        f32s("path_length")?,
-    );
+    // Each metric's column, read as f64 (exact for its f32 or u32 values; a null is NaN).
+    let metrics = Metric::ALL
+        .iter()
+        .map(|m| -> PolarsResult<Vec<f64>> {
+            Ok(df
+                .column(m.name())?
+                .cast(&DataType::Float64)?
+                .f64()?
+                .iter()
+                .map(|v| v.unwrap_or(f64::NAN))
+                .collect())
+        })
+        .collect::<PolarsResult<Vec<_>>>()?;
     let outcome = text("outcome")?
         .into_iter()
         .map(|o| match o.as_deref() {
@@ -287,19 +288,13 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
             config: get(&config, i),
             seed: seed[i],
             geodesic_distance: geo[i],
-            outcome: EpisodeOutcome {
-                scene_id: get(&scene, i),
-                episode_id: get(&episode, i),
-                success: success[i],
-                angle_success: angle_success[i],
-                spl: spl[i],
-                soft_spl: soft_spl[i],
-                distance_to_goal: dist[i],
-                angle_to_goal: angle[i],
-                collisions: collisions[i] as u32,
-                num_steps: steps[i] as u32,
-                path_length: path[i],
-                outcome: outcome[i],
+            outcome: {
+                let mut o = EpisodeOutcome::zeroed(get(&scene, i), get(&episode, i));
+                o.outcome = outcome[i];
+                for (m, values) in Metric::ALL.iter().zip(&metrics) {
+                    o.set_metric(*m, values[i]);
+                }
+                o
             },
         })
         .collect())
