@@ -7,7 +7,8 @@
 //!
 //! `rrd_sdk_encode` logs the same entities, components and times through rerun's public
 //! `RecordingStream` (to memory, then encoded): the cost of the public SDK against zson's own
-//! encoder.
+//! encoder. `rrd_sdk_send_chunks` sends the chunks zson builds through the same stream, which
+//! encodes them: the cheapest public path.
 //!
 //! `cargo bench --workspace --profile dev --bench sinks`
 
@@ -58,6 +59,18 @@ fn bench(c: &mut Criterion) {
                 .memory()
                 .expect("a stream");
             zson_record::rrd::log_to_stream(&rec, &ep).expect("logged");
+            rec.flush_blocking().expect("flushed");
+            storage.drain_as_bytes().expect("bytes")
+        })
+    });
+    // zson's chunks through the public SDK: the stream encodes them and its footer.
+    g.bench_function("rrd_sdk_send_chunks", |b| {
+        b.iter(|| {
+            let (rec, storage) = rerun::RecordingStreamBuilder::new("zson")
+                .recording_id(zson_record::rrd::recording_id(&ep))
+                .memory()
+                .expect("a stream");
+            zson_record::rrd::send_chunks_to_stream(&rec, &ep).expect("sent");
             rec.flush_blocking().expect("flushed");
             storage.drain_as_bytes().expect("bytes")
         })

@@ -139,6 +139,23 @@ pub fn log_to_stream(rec: &rerun::RecordingStream, ep: &EpisodeRecord) -> Result
     rows.error.map_or(Ok(()), |e| Err(StreamError(e)))
 }
 
+/// Sends episode `ep` on `rec` through rerun's public SDK as whole chunks: zson builds them
+/// ([`rerun::log::Chunk`], as the `.rrd` sink does) and the stream encodes and writes them
+/// (`RecordingStream::send_chunk`). The cheapest public path; the sinks benchmark times it.
+pub fn send_chunks_to_stream(
+    rec: &rerun::RecordingStream,
+    ep: &EpisodeRecord,
+) -> Result<(), StreamError> {
+    for (message, _) in episode_messages("zson", ep, 0).map_err(StreamError)? {
+        if let rerun::log::LogMsg::ArrowMsg(_, arrow) = message {
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow)
+                .map_err(|e| StreamError(e.to_string()))?;
+            rec.send_chunk(chunk);
+        }
+    }
+    Ok(())
+}
+
 /// What rerun's SDK (or an episode's JSON) refused while an episode was logged on a stream.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("rerun: {0}")]

@@ -16,7 +16,9 @@ pub mod paths;
 pub mod transport;
 pub mod writer;
 
-pub use log::{Rows, StreamError, log_to_stream, recording_id, recording_name};
+pub use log::{
+    Rows, StreamError, log_to_stream, recording_id, recording_name, send_chunks_to_stream,
+};
 pub use paths::TIMELINE;
 pub use transport::ROWS_PER_CHUNK;
 pub use writer::{EncodedStores, RrdEncoder, RrdError, RrdWriter, copy_episodes};
