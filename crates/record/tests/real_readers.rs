@@ -185,8 +185,9 @@ fn the_rust_reader_reads_another_producers_mcap_in_the_same_schema() {
 }
 
 /// rerun's public SDK and zson's own `.rrd` writer log the same content: the same episode through
-/// each, read back by rerun's Python SDK (scripts/read_rrd.py), gives the same steps, poses,
-/// images, scalars, probabilities and action log.
+/// zson's writer, the SDK's logging and zson's chunks sent through the SDK, read back by rerun's
+/// Python SDK, gives the same rows (scripts/rrd_content.py) and so the same steps, poses, images,
+/// scalars, probabilities and action log (scripts/read_rrd.py).
 #[test]
 fn the_public_sdk_and_zsons_writer_log_the_same_content() {
     let dir = tempfile::tempdir().unwrap();
@@ -204,6 +205,32 @@ fn the_public_sdk_and_zsons_writer_log_the_same_content() {
     zson_record::rrd::log_to_stream(&rec, &ep).unwrap();
     rec.flush_blocking().unwrap();
     drop(rec);
+    // zson's chunks, encoded by the SDK.
+    let sent = dir.path().join("sent.rrd");
+    let rec = rerun::RecordingStreamBuilder::new("zson_eval")
+        .recording_id(zson_record::rrd::recording_id(&ep))
+        .save(&sent)
+        .unwrap();
+    zson_record::rrd::send_chunks_to_stream(&rec, &ep).unwrap();
+    rec.flush_blocking().unwrap();
+    drop(rec);
+    // Every row's entity, times and values (scripts/rrd_content.py): the same in all three.
+    let content = |p: &std::path::Path| -> String {
+        let env = PythonEnv::locate();
+        let mut cmd = env.python().unwrap();
+        cmd.arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../scripts/rrd_content.py"
+        ))
+        .arg(p);
+        let (ok, out, err) = PythonEnv::run(cmd, "python").unwrap();
+        assert!(ok, "rrd_content.py {}: {err}", p.display());
+        // The digest and row count, without the file's name.
+        out.split_whitespace().take(2).collect::<Vec<_>>().join(" ")
+    };
+    let (c_ours, c_sdk, c_sent) = (content(&ours), content(&sdk), content(&sent));
+    assert_eq!(c_ours, c_sent, "zson's chunks sent through the SDK");
+    assert_eq!(c_ours, c_sdk, "the SDK's logging");
     let read = |p: &std::path::Path| -> serde_json::Value {
         let env = PythonEnv::locate();
         let mut cmd = env.python().unwrap();
