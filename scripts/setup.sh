@@ -14,6 +14,18 @@ req="$root/scripts/requirements.txt"
 habitat_req="$root/scripts/habitat-requirements.txt"
 stamp="$venv/.zson-setup"
 
+# libjpeg-turbo for recorded frames: Debian's libturbojpeg0-dev (with SIMD) where this can install
+# it. Without it the build compiles the copy turbojpeg-sys bundles (cmake from the environment
+# below; no SIMD): the same JPEG bytes, about four times slower to encode.
+if ! pkg-config --exists libturbojpeg 2>/dev/null && [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null; then
+  echo "setup: installing libturbojpeg0-dev (libjpeg-turbo) with apt-get" >&2
+  if ! DEBIAN_FRONTEND=noninteractive apt-get install -y -q libturbojpeg0-dev pkg-config >/dev/null 2>&1; then
+    apt-get update -q >/dev/null 2>&1 || true
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -q libturbojpeg0-dev pkg-config >/dev/null 2>&1 \
+      || echo "setup: apt-get could not install libturbojpeg0-dev; building libjpeg-turbo from source (slower JPEG)" >&2
+  fi
+fi
+
 want="$(cat "$req" "$habitat_req"; echo "LIBTORCH=${LIBTORCH:-}")"
 if [[ -f "$stamp" && "$(cat "$stamp")" == "$want" && -x "$venv/bin/python" ]]; then
   exit 0

@@ -16,9 +16,19 @@ pub enum JpegError {
         /// Height, pixels.
         height: u32,
     },
-    /// The encoder refused.
+    /// Fewer bytes than `width × height` RGB pixels.
+    #[error("{width}×{height}: {bytes} bytes is fewer than the image's RGB pixels")]
+    TooFew {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+        /// The bytes given.
+        bytes: usize,
+    },
+    /// libjpeg-turbo refused.
     #[error("JPEG encoding: {0}")]
-    Encode(#[from] jpeg_encoder::EncodingError),
+    Encode(#[from] turbojpeg::Error),
 }
 
 /// An image carried by a record.
@@ -73,13 +83,42 @@ impl ImageData {
         let too_large = || JpegError::TooLarge { width, height };
         let w = u16::try_from(width).map_err(|_| too_large())?;
         let h = u16::try_from(height).map_err(|_| too_large())?;
-        let mut bytes = Vec::with_capacity(pixels.len() / 8);
-        jpeg_encoder::Encoder::new(&mut bytes, quality.clamp(1, 100)).encode(
+        if pixels.len() < width as usize * height as usize * 3 {
+            return Err(JpegError::TooFew {
+                width,
+                height,
+                bytes: pixels.len(),
+            });
+        }
+        let quality = quality.clamp(1, 100);
+        // 4:2:0 below quality 90, 4:4:4 from 90 (what zson's frames have always used).
+        let subsamp = if quality < 90 {
+            turbojpeg::Subsamp::Sub2x2
+        } else {
+            turbojpeg::Subsamp::None
+        };
+        let image = turbojpeg::Image {
             pixels,
-            w,
-            h,
-            jpeg_encoder::ColorType::Rgb,
-        )?;
+            width: usize::from(w),
+            pitch: usize::from(w) * 3,
+            height: usize::from(h),
+            format: turbojpeg::PixelFormat::RGB,
+        };
+        // One compressor a thread: making one allocates libjpeg's state.
+        thread_local! {
+            static COMPRESSOR: std::cell::RefCell<Option<turbojpeg::Compressor>> =
+                const { std::cell::RefCell::new(None) };
+        }
+        let bytes = COMPRESSOR.with(|c| -> Result<Vec<u8>, JpegError> {
+            let mut c = c.borrow_mut();
+            let compressor = match c.as_mut() {
+                Some(compressor) => compressor,
+                None => c.insert(turbojpeg::Compressor::new()?),
+            };
+            compressor.set_quality(i32::from(quality));
+            compressor.set_subsamp(subsamp);
+            Ok(compressor.compress_to_vec(image)?)
+        })?;
         Ok(ImageData::Jpeg {
             width,
             height,
@@ -462,6 +501,40 @@ impl EpisodeRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A JPEG of a smooth 64×48 gradient decodes (with `image`'s decoder, not libjpeg-turbo)
+    /// close to it, with 4:2:0 chroma below quality 90 and 4:4:4 from 90.
+    #[test]
+    fn a_jpeg_decodes_back_close_to_its_pixels() {
+        let (w, h) = (64u32, 48u32);
+        let pixels: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                let (x, y) = (i % w, i / w);
+                [(x * 4) as u8, (y * 5) as u8, 128]
+            })
+            .collect();
+        for (quality, sampling) in [(85u8, 0x22u8), (90, 0x11)] {
+            let Ok(ImageData::Jpeg { bytes, .. }) = ImageData::jpeg_from_rgb(w, h, &pixels, quality)
+            else {
+                panic!("a JPEG");
+            };
+            let back = image::load_from_memory(&bytes).unwrap().to_rgb8();
+            assert_eq!(back.dimensions(), (w, h));
+            let err: f64 = back
+                .as_raw()
+                .iter()
+                .zip(&pixels)
+                .map(|(a, b)| f64::from((i16::from(*a) - i16::from(*b)).unsigned_abs()))
+                .sum::<f64>()
+                / pixels.len() as f64;
+            assert!(err < 2.0, "quality {quality}: mean error {err}");
+            // The luma component's sampling factors in the frame header (SOF0, 0xFFC0).
+            let sof = bytes.windows(2).position(|b| b == [0xFF, 0xC0]).unwrap();
+            assert_eq!(bytes[sof + 11], sampling, "quality {quality}");
+        }
+        let e = ImageData::jpeg_from_rgb(w, h, &pixels[..10], 85).unwrap_err();
+        assert!(e.to_string().contains("10 bytes is fewer"), "{e}");
+    }
 
     #[test]
     fn every_metric_is_an_outcome_field_under_its_name() {

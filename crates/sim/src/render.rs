@@ -59,13 +59,11 @@ pub struct Frame {
 impl Frame {
     /// For each semantic id present, the fraction of the image it covers, in id order.
     pub fn coverage(&self) -> Vec<(u16, f32)> {
-        let mut counts: Vec<u32> = Vec::new();
+        // The largest id first, so that counting needs no growing.
+        let max = self.semantic.iter().copied().max().map_or(0, usize::from);
+        let mut counts = vec![0u32; max + 1];
         for &id in &self.semantic {
-            let i = id as usize;
-            if i >= counts.len() {
-                counts.resize(i + 1, 0);
-            }
-            counts[i] += 1;
+            counts[usize::from(id)] += 1;
         }
         let n = self.semantic.len().max(1) as f32;
         counts

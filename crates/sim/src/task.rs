@@ -305,7 +305,9 @@ pub struct Env {
     state: AgentState,
     info: Option<StepInfo>,
     running: bool,
-    goal_ids: Vec<u16>,
+    /// For each semantic id up to the largest goal's, whether it is a goal instance (a lookup a
+    /// pixel: a search of the goal ids for each was an eighth of a configuration-B run).
+    goal_ids: Vec<bool>,
     /// The oracle's plan for the running episode: each state and the action taken in it.
     plan: RefCell<Vec<(AgentState, Action)>>,
 }
@@ -407,13 +409,16 @@ impl Env {
                 self.fields.truncate(self.field_cache.max(1));
             }
         }
-        self.goal_ids = match &episode.goal {
-            Goal::Object(g) => g
-                .object_ids()
-                .map(|i| self.geo.object_semantic_id(i as usize))
-                .collect(),
-            Goal::Image { .. } => Vec::new(),
-        };
+        self.goal_ids.clear();
+        if let Goal::Object(g) = &episode.goal {
+            for i in g.object_ids() {
+                let id = usize::from(self.geo.object_semantic_id(i as usize));
+                if id >= self.goal_ids.len() {
+                    self.goal_ids.resize(id + 1, false);
+                }
+                self.goal_ids[id] = true;
+            }
+        }
         self.state = AgentState {
             position: start,
             heading: episode.start_heading,
@@ -477,7 +482,7 @@ impl Env {
         let n = frame
             .semantic
             .iter()
-            .filter(|id| self.goal_ids.contains(id))
+            .filter(|&&id| self.goal_ids.get(usize::from(id)) == Some(&true))
             .count();
         Some(n as f32 / frame.semantic.len() as f32)
     }
