@@ -514,7 +514,8 @@ mod tests {
             })
             .collect();
         for (quality, sampling) in [(85u8, 0x22u8), (90, 0x11)] {
-            let Ok(ImageData::Jpeg { bytes, .. }) = ImageData::jpeg_from_rgb(w, h, &pixels, quality)
+            let Ok(ImageData::Jpeg { bytes, .. }) =
+                ImageData::jpeg_from_rgb(w, h, &pixels, quality)
             else {
                 panic!("a JPEG");
             };

@@ -59,11 +59,28 @@ pub struct Frame {
 impl Frame {
     /// For each semantic id present, the fraction of the image it covers, in id order.
     pub fn coverage(&self) -> Vec<(u16, f32)> {
-        // The largest id first, so that counting needs no growing.
-        let max = self.semantic.iter().copied().max().map_or(0, usize::from);
-        let mut counts = vec![0u32; max + 1];
-        for &id in &self.semantic {
-            counts[usize::from(id)] += 1;
+        // Counted by runs of one id (an object spans many pixels of a row): a count a pixel
+        // waits on the previous pixel's store to the same bin.
+        let mut counts: Vec<u32> = Vec::new();
+        let mut add = |id: u16, run: u32| {
+            let i = usize::from(id);
+            if i >= counts.len() {
+                counts.resize(i + 1, 0);
+            }
+            counts[i] += run;
+        };
+        let mut pixels = self.semantic.iter().copied();
+        if let Some(first) = pixels.next() {
+            let (mut id, mut run) = (first, 1u32);
+            for next in pixels {
+                if next == id {
+                    run += 1;
+                } else {
+                    add(id, run);
+                    (id, run) = (next, 1);
+                }
+            }
+            add(id, run);
         }
         let n = self.semantic.len().max(1) as f32;
         counts
@@ -695,6 +712,24 @@ impl Renderer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn coverage_counts_every_pixel_of_every_id_in_runs_and_alone() {
+        let frame = Frame {
+            width: 7,
+            height: 1,
+            semantic: vec![3, 3, 0, 5, 5, 5, 3],
+            ..Frame::default()
+        };
+        let got = frame.coverage();
+        let want = [(0u16, 1.0 / 7.0), (3, 3.0 / 7.0), (5, 3.0 / 7.0)];
+        assert_eq!(got.len(), want.len(), "{got:?}");
+        for ((id, f), (wid, wf)) in got.iter().zip(want) {
+            assert_eq!(*id, wid);
+            assert!((f - wf).abs() < 1e-6, "{id}: {f} vs {wf}");
+        }
+        assert!(Frame::default().coverage().is_empty());
+    }
     use crate::config::AgentConfig;
     use crate::generator::{SceneGenerator, Split};
     use crate::geometry::SemanticKind;

@@ -305,9 +305,11 @@ pub struct Env {
     state: AgentState,
     info: Option<StepInfo>,
     running: bool,
-    /// For each semantic id up to the largest goal's, whether it is a goal instance (a lookup a
-    /// pixel: a search of the goal ids for each was an eighth of a configuration-B run).
-    goal_ids: Vec<bool>,
+    /// For every semantic id, 1 when it is a goal instance: a branch-free lookup a pixel (the
+    /// count over a 640×480 frame was a quarter of an unrecorded configuration-B run).
+    goal_ids: Box<[u8; 1 << 16]>,
+    /// Whether the running episode's goal has instances.
+    has_goal_ids: bool,
     /// The oracle's plan for the running episode: each state and the action taken in it.
     plan: RefCell<Vec<(AgentState, Action)>>,
 }
@@ -338,7 +340,8 @@ impl Env {
             },
             info: None,
             running: false,
-            goal_ids: Vec::new(),
+            goal_ids: Box::new([0; 1 << 16]),
+            has_goal_ids: false,
             plan: RefCell::new(Vec::new()),
         }
     }
@@ -409,14 +412,12 @@ impl Env {
                 self.fields.truncate(self.field_cache.max(1));
             }
         }
-        self.goal_ids.clear();
+        self.goal_ids.fill(0);
+        self.has_goal_ids = false;
         if let Goal::Object(g) = &episode.goal {
             for i in g.object_ids() {
-                let id = usize::from(self.geo.object_semantic_id(i as usize));
-                if id >= self.goal_ids.len() {
-                    self.goal_ids.resize(id + 1, false);
-                }
-                self.goal_ids[id] = true;
+                self.goal_ids[usize::from(self.geo.object_semantic_id(i as usize))] = 1;
+                self.has_goal_ids = true;
             }
         }
         self.state = AgentState {
@@ -476,14 +477,14 @@ impl Env {
     }
 
     fn goal_visible(&self, frame: &Frame) -> Option<f32> {
-        if frame.semantic.is_empty() || self.goal_ids.is_empty() {
+        if frame.semantic.is_empty() || !self.has_goal_ids {
             return None;
         }
-        let n = frame
+        let n: u32 = frame
             .semantic
             .iter()
-            .filter(|&&id| self.goal_ids.get(usize::from(id)) == Some(&true))
-            .count();
+            .map(|&id| u32::from(self.goal_ids[usize::from(id)]))
+            .sum();
         Some(n as f32 / frame.semantic.len() as f32)
     }
 
