@@ -2,22 +2,18 @@
 //! without recording and recording to the `.rrd`, the `.mcap` and the table. Throughput is in
 //! steps (observations recorded); episode setup (house, navigable area, as much of the goal's
 //! distance field as the episode reads) is part of every episode, as in a real run, but building
-//! the episode list is not. A second group times whole runs, the episode list included, and a
-//! third the JPEG of one recorded frame, the part of recording that is per frame and not rerun's
-//! or MCAP's (those are in `crates/record/benches/sinks.rs`).
+//! the episode list is not. A second group times whole runs, the episode list included. The JPEG
+//! of recorded frames is `benches/jpeg.rs`; the `.rrd`, MCAP and table writers are in
+//! `crates/record/benches/`.
 //!
 //! `cargo bench --profile dev --bench eval`
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use zson::eval::{self, EvalOptions};
-use zson_agent::encoder::goal_view;
-use zson_record::schema::ImageData;
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::TaskKind;
-use zson_sim::generator::{SceneGenerator, Split};
-use zson_sim::geometry::SceneGeometry;
-use zson_sim::task::Goal;
+use zson_sim::generator::Split;
 
 fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> EvalOptions {
     EvalOptions {
@@ -101,40 +97,6 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(steps));
     g.bench_function("random/plan_and_run_rrd_mcap_parquet_2_threads", |b| {
         b.iter(|| eval::run(&opts, |_| {}).expect("a run"))
-    });
-    g.finish();
-
-    // The JPEG of a recorded frame (`--jpeg-quality` 85, 128×128): the views from the goal poses
-    // of a 20-episode val plan, rendered as a run renders them, so the content is real.
-    let mut g = c.benchmark_group("recorded_frame_config_a");
-    let opts = options(dir.path(), "random", false, 1);
-    let generator = SceneGenerator::new();
-    let frames: Vec<_> = eval::plan(&EvalOptions {
-        episodes: 20,
-        ..opts.clone()
-    })
-    .expect("the plan")
-    .iter()
-    .map(|p| {
-        let scene = generator
-            .from_scene_id(&p.episode.scene_id)
-            .expect("a val house")
-            .expect("its scene");
-        let geo = SceneGeometry::new(scene).expect("its geometry");
-        let Goal::Image { position, heading } = p.episode.goal else {
-            panic!("ImageNav episodes have image goals");
-        };
-        goal_view(&geo, &opts.config.camera, position, heading)
-    })
-    .collect();
-    g.throughput(Throughput::Elements(frames.len() as u64));
-    g.bench_function("rgb_jpeg_q85_128x128", |b| {
-        b.iter(|| {
-            for f in &frames {
-                let jpeg = ImageData::jpeg_from_rgb(f.width as u32, f.height as u32, &f.rgb, 85);
-                std::hint::black_box(jpeg.expect("a JPEG"));
-            }
-        })
     });
     g.finish();
 }
