@@ -1172,6 +1172,21 @@ fn python_reads_every_step_field_the_simulator_produced() {
                 Some(g) => near(&s["goal_visible"], g, &format!("{key} goal_visible")),
                 None => assert!(s["goal_visible"].is_null(), "{key}"),
             }
+            // The goal's share of the view, counted here from the semantic pixels and the goal's
+            // instances (the simulator counts with its own lookup table).
+            if let zson_sim::task::Goal::Object(g) = &ep.goal {
+                let ids: Vec<u16> = g
+                    .object_ids()
+                    .map(|i| env.geometry().object_semantic_id(i as usize))
+                    .collect();
+                let sem = &r.observation.frame.semantic;
+                let n = sem.iter().filter(|id| ids.contains(id)).count();
+                near(
+                    &s["goal_visible"],
+                    n as f32 / sem.len() as f32,
+                    &format!("{key} goal_visible counted"),
+                );
+            }
             // rerun's SDK on the .rrd: the same step, read from its own entities.
             row += 1;
             assert_eq!(rr["steps"][row], r.info.num_steps, "{key} rrd step");
