@@ -10,35 +10,17 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use zson::eval::{self, EvalOptions};
-use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::TaskKind;
-use zson_sim::generator::Split;
 
 fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> EvalOptions {
     EvalOptions {
-        dataset: None,
-        scenes_dir: None,
-        task: TaskKind::ImageNav,
-        split: Split::Val,
-        episodes: 40,
         agent: agent.into(),
-        config: AgentConfig::A,
-        seed: 0,
-        max_steps: 500,
-        categories: Category::HM3D.to_vec(),
         threads,
-        shard: None,
-        resume: false,
         record: record.then(|| dir.join("bench.rrd")),
         mcap: record.then(|| dir.join("bench.mcap")),
         out: record.then(|| dir.to_path_buf()),
-        jpeg_quality: 85,
-        raw_rgb: false,
-        depth: false,
-        goal_encoder: Some("concept".into()),
-        checkpoint: None,
-        argmax: false,
+        ..EvalOptions::new(TaskKind::ImageNav, AgentConfig::A, 40)
     }
 }
 

@@ -14,10 +14,9 @@ use zson::eval::{self, EvalOptions};
 use zson_agent::encoder::goal_view;
 use zson_record::schema::ImageData;
 use zson_record::tools::PythonEnv;
-use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::TaskKind;
-use zson_sim::generator::{SceneGenerator, Split};
+use zson_sim::generator::SceneGenerator;
 use zson_sim::geometry::SceneGeometry;
 use zson_sim::render::Frame;
 use zson_sim::task::Goal;
@@ -25,28 +24,9 @@ use zson_sim::task::Goal;
 /// The goal views of a 20-episode val ImageNav plan at `config`.
 fn frames(config: AgentConfig) -> Vec<Frame> {
     let opts = EvalOptions {
-        dataset: None,
-        scenes_dir: None,
-        task: TaskKind::ImageNav,
-        split: Split::Val,
-        episodes: 20,
         agent: "random".into(),
-        config,
-        seed: 0,
-        max_steps: 500,
-        categories: Category::HM3D.to_vec(),
-        threads: 1,
-        shard: None,
-        resume: false,
-        record: None,
-        mcap: None,
-        out: None,
-        jpeg_quality: 85,
-        raw_rgb: false,
-        depth: false,
         goal_encoder: None,
-        checkpoint: None,
-        argmax: false,
+        ..EvalOptions::new(TaskKind::ImageNav, config, 20)
     };
     let generator = SceneGenerator::new();
     eval::plan(&opts)

@@ -7,24 +7,14 @@
 //!
 //! ```
 //! use zson::eval::{EvalOptions, run};
-//! use zson_sim::category::Category;
 //! use zson_sim::config::AgentConfig;
 //! use zson_sim::dataset::TaskKind;
-//! use zson_sim::generator::Split;
 //!
 //! let opts = EvalOptions {
 //!     agent: "random".into(),
-//!     episodes: 2,
 //!     max_steps: 20,
-//!     task: TaskKind::ObjectNav,
-//!     config: AgentConfig::B,
-//!     split: Split::Val,
-//!     categories: Category::HM3D.to_vec(),
-//!     seed: 0,
-//!     threads: 1,
-//! #   dataset: None, scenes_dir: None, shard: None, resume: false, record: None, mcap: None,
-//! #   out: None, jpeg_quality: 90, raw_rgb: false, depth: false, goal_encoder: None,
-//! #   checkpoint: None, argmax: false,
+//!     goal_encoder: None,
+//!     ..EvalOptions::new(TaskKind::ObjectNav, AgentConfig::B, 2)
 //! };
 //! let results = run(&opts, |_| {})?;
 //! assert_eq!(results.len(), 2);

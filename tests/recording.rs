@@ -993,10 +993,9 @@ fn a_table_in_progress_and_finished_reads_back_in_python() {
 #[test]
 fn python_reads_every_step_field_the_simulator_produced() {
     use zson::eval::{EvalOptions, plan};
-    use zson_sim::category::Category;
     use zson_sim::config::AgentConfig;
     use zson_sim::dataset::TaskKind;
-    use zson_sim::generator::{SceneGenerator, Split};
+    use zson_sim::generator::SceneGenerator;
     use zson_sim::geometry::SceneGeometry;
     use zson_sim::motion::Action;
     use zson_sim::render::Outputs;
@@ -1032,28 +1031,11 @@ fn python_reads_every_step_field_the_simulator_produced() {
         .filter(|e| e["event"] == "end")
         .collect();
     let opts = EvalOptions {
-        dataset: None,
-        scenes_dir: None,
-        task: TaskKind::ObjectNav,
-        split: Split::Val,
-        episodes: 20,
         agent: "random".into(),
-        config: AgentConfig::B,
-        seed: 0,
         max_steps: 60,
-        categories: Category::HM3D.to_vec(),
-        threads: 1,
-        shard: None,
-        resume: false,
-        record: None,
-        mcap: None,
-        out: None,
         jpeg_quality: 90,
-        raw_rgb: false,
-        depth: false,
         goal_encoder: None,
-        checkpoint: None,
-        argmax: false,
+        ..EvalOptions::new(TaskKind::ObjectNav, AgentConfig::B, 20)
     };
     let planned = plan(&opts).unwrap();
     assert_eq!((planned.len(), starts.len(), ends.len()), (20, 20, 20));

@@ -42,13 +42,13 @@ struct Args {
     split: String,
 
     /// Number of episodes, spread over the split's houses in order.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = eval::DEFAULT_EPISODES)]
     episodes: usize,
 
     /// Agent: random (uniform over the four actions), oracle (shortest-path follower), frontier
     /// (CoW-style zero-shot explorer: depth map, frontiers, goal-encoder localisation) or semnav
     /// (ZSON's SemanticNav network; the shipped checkpoint unless --checkpoint).
-    #[arg(long, default_value = "oracle")]
+    #[arg(long, default_value = eval::DEFAULT_AGENT)]
     agent: String,
 
     /// The semnav policy's checkpoint (a zson-train checkpoint file; default: the one shipped in
@@ -75,7 +75,7 @@ struct Args {
     seed: u64,
 
     /// Step limit per episode.
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = eval::DEFAULT_MAX_STEPS)]
     max_steps: u32,
 
     /// Worker threads (results and files are the same for any number).
@@ -99,7 +99,7 @@ struct Args {
     mcap: Option<PathBuf>,
 
     /// JPEG quality of recorded RGB frames (1–100).
-    #[arg(long, default_value_t = 85)]
+    #[arg(long, default_value_t = eval::DEFAULT_JPEG_QUALITY)]
     jpeg_quality: u8,
 
     /// Record RGB frames raw instead of as JPEG.
@@ -113,7 +113,7 @@ struct Args {
     /// Goal encoder whose goal embedding and goal–view similarity are recorded: concept (zson's
     /// CLIP stand-in, needs no weights), clip:PATH (a TorchScript CLIP archive such as OpenAI's
     /// RN50.pt) or none.
-    #[arg(long, default_value = "concept")]
+    #[arg(long, default_value = eval::DEFAULT_GOAL_ENCODER)]
     goal_encoder: String,
 
     /// Folder for episodes.parquet and summary.json. While the run goes the table is the

@@ -19,7 +19,10 @@ mod run;
 mod sinks;
 
 pub use agents::{make_agent, make_encoder};
-pub use options::{APPLICATION_ID, EvalOptions, TABLE_FILE, default_checkpoint};
+pub use options::{
+    APPLICATION_ID, DEFAULT_AGENT, DEFAULT_EPISODES, DEFAULT_GOAL_ENCODER, DEFAULT_JPEG_QUALITY,
+    DEFAULT_MAX_STEPS, EvalOptions, TABLE_FILE, default_checkpoint,
+};
 pub use plan::{Planned, plan};
 pub use resume::create_or_resume;
 pub use run::{Progress, run, run_planned};
@@ -42,28 +45,11 @@ mod tests {
 
     fn options(task: TaskKind, episodes: usize, threads: usize) -> EvalOptions {
         EvalOptions {
-            dataset: None,
-            scenes_dir: None,
-            task,
-            split: Split::Val,
-            episodes,
             agent: "random".into(),
-            config: AgentConfig::A,
             seed: 3,
-            max_steps: 500,
-            categories: Category::HM3D.to_vec(),
             threads,
-            shard: None,
-            resume: false,
-            record: None,
-            mcap: None,
-            out: None,
-            jpeg_quality: 85,
-            raw_rgb: false,
-            depth: false,
             goal_encoder: None,
-            checkpoint: None,
-            argmax: false,
+            ..EvalOptions::new(task, AgentConfig::A, episodes)
         }
     }
 

@@ -14,6 +14,17 @@ pub const APPLICATION_ID: &str = "zson_eval";
 /// The episode table's file name inside `--out`.
 pub const TABLE_FILE: &str = "episodes.parquet";
 
+/// zson-eval's default agent.
+pub const DEFAULT_AGENT: &str = "oracle";
+/// zson-eval's default number of episodes.
+pub const DEFAULT_EPISODES: usize = 20;
+/// zson-eval's default step limit (Habitat's ObjectNav limit).
+pub const DEFAULT_MAX_STEPS: u32 = 500;
+/// zson-eval's default JPEG quality of recorded frames.
+pub const DEFAULT_JPEG_QUALITY: u8 = 85;
+/// zson-eval's default goal encoder.
+pub const DEFAULT_GOAL_ENCODER: &str = "concept";
+
 /// What to evaluate and where to write it.
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
@@ -65,6 +76,36 @@ pub struct EvalOptions {
 }
 
 impl EvalOptions {
+    /// zson-eval's defaults for `episodes` generated episodes of `task` at `config` in the val
+    /// houses: the oracle, seed 0, the step limit, HM3D's categories, one thread, no files, the
+    /// concept goal encoder. Programs' flags and tests change what they need from here.
+    pub fn new(task: TaskKind, config: AgentConfig, episodes: usize) -> Self {
+        Self {
+            dataset: None,
+            scenes_dir: None,
+            task,
+            split: Split::Val,
+            episodes,
+            agent: DEFAULT_AGENT.into(),
+            config,
+            seed: 0,
+            max_steps: DEFAULT_MAX_STEPS,
+            categories: Category::HM3D.to_vec(),
+            threads: 1,
+            shard: None,
+            resume: false,
+            record: None,
+            mcap: None,
+            out: None,
+            jpeg_quality: DEFAULT_JPEG_QUALITY,
+            raw_rgb: false,
+            depth: false,
+            goal_encoder: Some(DEFAULT_GOAL_ENCODER.into()),
+            checkpoint: None,
+            argmax: false,
+        }
+    }
+
     /// The agent's name as episodes record it (`semnav-argmax` for `semnav` with `argmax`).
     pub fn agent_label(&self) -> String {
         if self.argmax && self.agent == semnav::NAME {
