@@ -84,7 +84,7 @@ struct Common {
     #[arg(long, value_name = "FILE.json.gz")]
     out: PathBuf,
     /// Also write each house's scene JSON under DIR, at the dataset's scene_id
-    /// (DIR/synth/<split>/<index>.scene.json), as Habitat's scenes_dir holds scenes; zson-eval
+    /// (`DIR/synth/<split>/<index>.scene.json`), as Habitat's scenes_dir holds scenes; zson-eval
     /// --scenes-dir reads them back.
     #[arg(long, value_name = "DIR")]
     scenes_dir: Option<PathBuf>,

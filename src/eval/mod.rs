@@ -6,8 +6,8 @@
 //! thread count. A window bounds how far workers run ahead of the writer, so memory stays flat
 //! however many episodes there are.
 //!
-//! [`options`] (what a run is), [`plan`] (its episodes), [`episode`] (one episode on a worker),
-//! [`agents`] (the agent and goal encoder from the options), [`sinks`] (the files), [`resume`]
+//! `options` (what a run is), [`plan`] (its episodes), `episode` (one episode on a worker),
+//! `agents` (the agent and goal encoder from the options), `sinks` (the files), `resume`
 //! (continuing an interrupted run) and [`run`] (the worker pool that ties them together).
 
 mod agents;

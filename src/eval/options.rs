@@ -132,7 +132,7 @@ impl EvalOptions {
     /// The options that decide a run's episodes and what its files hold (all but the thread
     /// count and where the files go), under the flags' names, with the values as given (a
     /// `--dataset` path as typed, no `--checkpoint` for the shipped one). The table keeps them
-    /// ([`TableWriter::with_run`]), and `--resume` refuses a run whose options differ. A map in
+    /// ([`zson_record::TableWriter::with_run`]), and `--resume` refuses a run whose options differ. A map in
     /// key order, so that the text the table keeps does not depend on serde_json's features.
     pub fn run_options(&self) -> BTreeMap<&'static str, serde_json::Value> {
         use serde_json::json;

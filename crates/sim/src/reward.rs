@@ -3,13 +3,13 @@
 /// Which reward an environment pays.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RewardKind {
-    /// ZSON (ImageNav): r = 5·[success] + 5·[angle success] − Δdistance_to_goal − Δangle_to_goal
+    /// ZSON (ImageNav): r = 5·\[success\] + 5·\[angle success\] − Δdistance_to_goal − Δangle_to_goal
     /// (the angle term only within `angle_radius` of the goal) − 0.01.
     Zson {
         /// Distance within which the angle term applies, metres (the success distance, 1.0).
         angle_radius: f32,
     },
-    /// Habitat ObjectNav: r = 2.5·[success] − Δdistance_to_goal − 0.001.
+    /// Habitat ObjectNav: r = 2.5·\[success\] − Δdistance_to_goal − 0.001.
     ObjectNav,
 }
 

@@ -1,6 +1,6 @@
 //! The MCAP sink and reader (Foxglove's schemas for images, calibration, transforms and the
 //! scene; JSON with JSON schemas for `/episode` and `/step`; zstd chunks with indexes):
-//! [`format`] (what a file holds), [`writer`], [`reader`] (episodes back, assembled from `raw`
+//! [`mod@format`] (what a file holds), [`writer`], [`reader`] (episodes back, assembled from `raw`
 //! records front to back and their `decode`d messages) and [`copy`] (whole episodes from one file
 //! into a writer, for `--resume`).
 

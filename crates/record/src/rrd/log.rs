@@ -79,7 +79,7 @@ pub(super) fn info_json(start: &EpisodeStart) -> serde_json::Result<String> {
     serde_json::to_string_pretty(&v)
 }
 
-/// Where an episode's rows go: zson's own chunk builder ([`ChunkLog`], what the `.rrd` sink
+/// Where an episode's rows go: zson's own chunk builder (`ChunkLog`, what the `.rrd` sink
 /// writes) or rerun's `RecordingStream` (its public SDK; see [`log_to_stream`]).
 pub trait Rows {
     /// Logs `arch` at `entity`, at `time` on the step timeline (`None`: static).

@@ -247,7 +247,7 @@ impl RrdWriter {
         }
     }
 
-    /// Appends stores encoded by [`RrdEncoder`] (or [`EncodedStores::new`]), their manifests to
+    /// Appends stores encoded by [`RrdEncoder`] (or `EncodedStores::new`), their manifests to
     /// the footer, and flushes the file.
     pub fn append_encoded(&mut self, encoded: EncodedStores) -> Result<(), RrdError> {
         use re_protos::external::prost::Message as _;

@@ -8,7 +8,7 @@
 //! into `episodes.parquet` and removed. Every file is written by polars' `ParquetWriter`.
 //!
 //! - This module: [`EpisodeRow`], the columns, and the rows as a polars frame and back.
-//! - [`file`]: one parquet file, written atomically, and reading a table in either form.
+//! - [`mod@file`]: one parquet file, written atomically, and reading a table in either form.
 //! - [`writer`]: [`TableWriter`], the dataset of a run in progress.
 
 pub mod file;
