@@ -1125,17 +1125,17 @@ fn python_reads_every_step_field_the_simulator_produced() {
                 );
             }
             near(&s["reward"], r.reward, &format!("{key} reward"));
+            // The terms by name, in the order recordings list them (written out here, not
+            // taken from the simulator's own order).
             let t = &r.info.reward_terms;
-            for (i, x) in [
+            let terms = [
                 t.success,
                 t.angle_success,
                 t.progress,
                 t.angle_progress,
                 t.slack,
-            ]
-            .into_iter()
-            .enumerate()
-            {
+            ];
+            for (i, x) in terms.into_iter().enumerate() {
                 near(&s["reward_terms"][i], x, &format!("{key} reward term {i}"));
             }
             near(
@@ -1187,16 +1187,7 @@ fn python_reads_every_step_field_the_simulator_produced() {
                 );
             }
             near(&rr["reward"][row], r.reward, &format!("{key} rrd reward"));
-            for (i, x) in [
-                t.success,
-                t.angle_success,
-                t.progress,
-                t.angle_progress,
-                t.slack,
-            ]
-            .into_iter()
-            .enumerate()
-            {
+            for (i, x) in terms.into_iter().enumerate() {
                 near(
                     &rr["reward_terms"][row][i],
                     x,

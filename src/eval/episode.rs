@@ -83,13 +83,7 @@ pub(super) fn step_record(
             .and_then(zson_sim::motion::Action::from_id)
             .map(|a| a.name().to_string()),
         reward,
-        reward_terms: [
-            t.success,
-            t.angle_success,
-            t.progress,
-            t.angle_progress,
-            t.slack,
-        ],
+        reward_terms: t.values(),
         distance_to_goal: info.distance_to_goal,
         angle_to_goal: info.angle_to_goal,
         collided: info.collided,

@@ -15,7 +15,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use zson_record::fixture;
 use zson_record::mcap::McapWriter;
-use zson_record::rrd::RrdWriter;
+use zson_record::rrd::{RrdWriter, StreamError};
 use zson_record::schema::{EpisodeRecord, SceneBox};
 
 fn random_agent_episode() -> EpisodeRecord {
@@ -50,31 +50,30 @@ fn bench(c: &mut Criterion) {
     g.bench_function("rrd_encode", |b| {
         b.iter(|| encoder.episode(&ep, 1).expect("an encoded episode"))
     });
-    // The same episode through rerun's public SDK: a RecordingStream to memory, flushed and
-    // encoded to .rrd bytes (what a file sink would write).
-    g.bench_function("rrd_sdk_encode", |b| {
-        b.iter(|| {
-            let (rec, storage) = rerun::RecordingStreamBuilder::new("zson")
-                .recording_id(zson_record::rrd::recording_id(&ep))
-                .memory()
-                .expect("a stream");
-            zson_record::rrd::log_to_stream(&rec, &ep).expect("logged");
-            rec.flush_blocking().expect("flushed");
-            storage.drain_as_bytes().expect("bytes")
-        })
-    });
-    // zson's chunks through the public SDK: the stream encodes them and its footer.
-    g.bench_function("rrd_sdk_send_chunks", |b| {
-        b.iter(|| {
-            let (rec, storage) = rerun::RecordingStreamBuilder::new("zson")
-                .recording_id(zson_record::rrd::recording_id(&ep))
-                .memory()
-                .expect("a stream");
-            zson_record::rrd::send_chunks_to_stream(&rec, &ep).expect("sent");
-            rec.flush_blocking().expect("flushed");
-            storage.drain_as_bytes().expect("bytes")
-        })
-    });
+    // The same episode through rerun's public SDK, a RecordingStream to memory, flushed and
+    // encoded to .rrd bytes (what a file sink would write): its rows logged, or zson's chunks
+    // sent for the stream to encode.
+    type ToStream = fn(&rerun::RecordingStream, &EpisodeRecord) -> Result<(), StreamError>;
+    let paths: [(&str, ToStream); 2] = [
+        ("rrd_sdk_encode", zson_record::rrd::log_to_stream),
+        (
+            "rrd_sdk_send_chunks",
+            zson_record::rrd::send_chunks_to_stream,
+        ),
+    ];
+    for (name, to_stream) in paths {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let (rec, storage) = rerun::RecordingStreamBuilder::new("zson")
+                    .recording_id(zson_record::rrd::recording_id(&ep))
+                    .memory()
+                    .expect("a stream");
+                to_stream(&rec, &ep).expect("sent");
+                rec.flush_blocking().expect("flushed");
+                storage.drain_as_bytes().expect("bytes")
+            })
+        });
+    }
     let mut mcap = McapWriter::create(&dir.path().join("bench.mcap")).expect("an .mcap");
     g.bench_function("mcap_write", |b| {
         b.iter(|| mcap.write(&ep).expect("a written episode"))

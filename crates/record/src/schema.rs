@@ -404,13 +404,7 @@ fn infinite() -> f32 {
 }
 
 /// Names of [`StepRecord::reward_terms`], in order.
-pub const REWARD_TERMS: [&str; 5] = [
-    "success",
-    "angle_success",
-    "progress",
-    "angle_progress",
-    "slack",
-];
+pub const REWARD_TERMS: [&str; 5] = zson_sim::reward::RewardTerms::NAMES;
 
 /// A metric's value as its outcome field's type (exact for values that came from that type).
 trait FromMetric {

@@ -197,23 +197,23 @@ fn the_public_sdk_and_zsons_writer_log_the_same_content() {
     let mut w = zson_record::rrd::RrdWriter::create(&ours, "zson_eval").unwrap();
     w.write(&ep, 0).unwrap();
     w.finish().unwrap();
-    let sdk = dir.path().join("sdk.rrd");
-    let rec = rerun::RecordingStreamBuilder::new("zson_eval")
-        .recording_id(zson_record::rrd::recording_id(&ep))
-        .save(&sdk)
-        .unwrap();
-    zson_record::rrd::log_to_stream(&rec, &ep).unwrap();
-    rec.flush_blocking().unwrap();
-    drop(rec);
-    // zson's chunks, encoded by the SDK.
-    let sent = dir.path().join("sent.rrd");
-    let rec = rerun::RecordingStreamBuilder::new("zson_eval")
-        .recording_id(zson_record::rrd::recording_id(&ep))
-        .save(&sent)
-        .unwrap();
-    zson_record::rrd::send_chunks_to_stream(&rec, &ep).unwrap();
-    rec.flush_blocking().unwrap();
-    drop(rec);
+    // Through the SDK's file sink: its rows logged, and zson's chunks encoded by the SDK.
+    type ToStream = fn(
+        &rerun::RecordingStream,
+        &zson_record::EpisodeRecord,
+    ) -> Result<(), zson_record::rrd::StreamError>;
+    let through_sdk = |name: &str, to_stream: ToStream| {
+        let path = dir.path().join(name);
+        let rec = rerun::RecordingStreamBuilder::new("zson_eval")
+            .recording_id(zson_record::rrd::recording_id(&ep))
+            .save(&path)
+            .unwrap();
+        to_stream(&rec, &ep).unwrap();
+        rec.flush_blocking().unwrap();
+        path
+    };
+    let sdk = through_sdk("sdk.rrd", zson_record::rrd::log_to_stream);
+    let sent = through_sdk("sent.rrd", zson_record::rrd::send_chunks_to_stream);
     // Every row's entity, times and values (scripts/rrd_content.py): the same in all three.
     let content = |p: &std::path::Path| -> String {
         let env = PythonEnv::locate();

@@ -29,6 +29,26 @@ pub struct RewardTerms {
 }
 
 impl RewardTerms {
+    /// The terms' names, in the order of [`Self::values`] (as recordings list them).
+    pub const NAMES: [&'static str; 5] = [
+        "success",
+        "angle_success",
+        "progress",
+        "angle_progress",
+        "slack",
+    ];
+
+    /// The terms, in the order of [`Self::NAMES`].
+    pub fn values(&self) -> [f32; 5] {
+        [
+            self.success,
+            self.angle_success,
+            self.progress,
+            self.angle_progress,
+            self.slack,
+        ]
+    }
+
     /// The reward: the sum of the terms.
     pub fn total(&self) -> f32 {
         self.success + self.angle_success + self.progress + self.angle_progress + self.slack
