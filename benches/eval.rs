@@ -6,12 +6,26 @@
 //! of recorded frames is `benches/jpeg.rs`; the `.rrd`, MCAP and table writers are in
 //! `crates/record/benches/`.
 //!
-//! `cargo bench --profile dev --bench eval`
+//! A third group is the README's main job at its scale for the recording-cost target: the oracle
+//! on 200 ObjectNav episodes at configuration B (640×480) on two threads, unrecorded and
+//! recording all three files, beside what a recorded step adds, measured in the same run on one
+//! core: the renderer's frame with only the semantic pixels the unrecorded run needs, with RGB
+//! too (what a recorded run renders), with depth too (the renderer's ceiling), and the JPEG of an
+//! RGB frame.
+//!
+//! `cargo bench --profile dev --bench eval` (`-- main_job` for the third group alone)
+
+use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use zson::eval::{self, EvalOptions};
+use zson_record::schema::ImageData;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::TaskKind;
+use zson_sim::generator::SceneGenerator;
+use zson_sim::geom::Vec2;
+use zson_sim::geometry::SceneGeometry;
+use zson_sim::render::{Frame, Outputs, Renderer};
 
 fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> EvalOptions {
     EvalOptions {
@@ -83,5 +97,101 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The README's main job (`./zson eval --record … --mcap …`) over 200 episodes, and the parts of
+/// a recorded step, in one run.
+fn main_job(c: &mut Criterion) {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let job = |record: bool| EvalOptions {
+        threads: 2,
+        record: record.then(|| dir.path().join("main.rrd")),
+        mcap: record.then(|| dir.path().join("main.mcap")),
+        out: record.then(|| dir.path().to_path_buf()),
+        ..EvalOptions::new(TaskKind::ObjectNav, AgentConfig::B, 200)
+    };
+    let plan = eval::plan(&job(false)).expect("the plan");
+    let mut g = c.benchmark_group("main_job_config_b");
+    g.sample_size(10);
+    for (name, record) in [
+        ("oracle_200_episodes/no_recording", false),
+        ("oracle_200_episodes/rrd_mcap_parquet", true),
+    ] {
+        let opts = job(record);
+        let steps: u64 = eval::run_planned(&opts, &plan, |_| {})
+            .expect("a run")
+            .iter()
+            .map(|r| u64::from(r.outcome.num_steps) + 1)
+            .sum();
+        eprintln!("{name}: {} episodes, {steps} steps", plan.len());
+        g.throughput(Throughput::Elements(steps));
+        g.bench_function(name, |b| {
+            b.iter(|| eval::run_planned(&opts, &plan, |_| {}).expect("a run"))
+        });
+    }
+    // One frame from each of the first 20 episodes' starts, as the run renders them.
+    let generator = SceneGenerator::new();
+    let starts: Vec<(SceneGeometry, Vec2, f32)> = plan
+        .iter()
+        .take(20)
+        .map(|p| {
+            let scene = generator
+                .from_scene_id(&p.episode.scene_id)
+                .expect("a val house")
+                .expect("its scene");
+            let geo = SceneGeometry::new(scene).expect("its geometry");
+            (
+                geo,
+                Vec2::from(p.episode.start_position),
+                p.episode.start_heading,
+            )
+        })
+        .collect();
+    let cam = AgentConfig::B.camera;
+    let semantic = Outputs {
+        rgb: false,
+        depth: false,
+        semantic: true,
+    };
+    let rgb_semantic = Outputs {
+        rgb: true,
+        ..semantic
+    };
+    g.throughput(Throughput::Elements(starts.len() as u64));
+    for (name, outputs) in [
+        ("render_semantic", semantic),
+        ("render_rgb_semantic", rgb_semantic),
+        ("render_rgb_depth_semantic", Outputs::ALL),
+    ] {
+        let mut r = Renderer::new();
+        let mut f = Frame::default();
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                for (geo, p, h) in &starts {
+                    r.render(geo, &cam, *p, *h, outputs, &mut f);
+                    black_box(&f.semantic);
+                }
+            })
+        });
+    }
+    let mut r = Renderer::new();
+    let frames: Vec<Frame> = starts
+        .iter()
+        .map(|(geo, p, h)| {
+            let mut f = Frame::default();
+            r.render(geo, &cam, *p, *h, Outputs::RGB, &mut f);
+            f
+        })
+        .collect();
+    g.bench_function("jpeg_rgb_q85", |b| {
+        b.iter(|| {
+            for f in &frames {
+                let q = eval::DEFAULT_JPEG_QUALITY;
+                let (w, h) = (f.width as u32, f.height as u32);
+                black_box(ImageData::jpeg_from_rgb(w, h, &f.rgb, q).expect("a JPEG"));
+            }
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, main_job);
 criterion_main!(benches);

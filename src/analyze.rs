@@ -15,7 +15,7 @@ use zson_analysis::plot::{self, Bars, Heatmap, Histogram, Stacked};
 use zson_analysis::summary::summarize;
 use zson_analysis::triage;
 use zson_record::mcap::{McapEpisodes, ReadOptions};
-use zson_record::rrd::RrdWriter;
+use zson_record::rrd::{Footer, RrdWriter};
 use zson_record::schema::EpisodeRecord;
 use zson_record::sink::EpisodeSink;
 use zson_sim::category::Category;
@@ -301,7 +301,7 @@ pub fn triage_report(mcaps: &[PathBuf], out: &Path) -> Result<[PathBuf; 2]> {
         let stem = format!("{}_ep{}", ep.start.scene_id, ep.start.episode_id)
             .replace(['/', ' ', '\\'], "_");
         let rrd = ep_dir.join(format!("{stem}.rrd"));
-        let mut w = RrdWriter::create(&rrd, crate::eval::APPLICATION_ID)
+        let mut w = RrdWriter::create(&rrd, crate::eval::APPLICATION_ID, Footer::Written)
             .with_context(|| format!("writing {}", rrd.display()))?;
         w.write(&ep, 0)?;
         w.finish()?;
@@ -327,7 +327,7 @@ pub fn mcap_to_rrd(mcaps: &[PathBuf], out: &Path) -> Result<usize> {
         std::fs::create_dir_all(dir).with_context(|| format!("--out {}", out.display()))?;
     }
     let mut w: Box<dyn EpisodeSink> = Box::new(
-        RrdWriter::create(&tmp, crate::eval::APPLICATION_ID)
+        RrdWriter::create(&tmp, crate::eval::APPLICATION_ID, Footer::Written)
             .with_context(|| format!("--out {}", out.display()))?,
     );
     let mut n = 0u64;

@@ -24,7 +24,7 @@ use zson_agent::ppo::{Ppo, PpoConfig, STOP_BIAS, UpdateStats};
 use zson_agent::registry;
 use zson_agent::semnav::{self, SemNavConfig, SemNavNet, VisualEncoder};
 use zson_agent::vecenv::{TrainSetup, VecEnv};
-use zson_record::rrd::RrdWriter;
+use zson_record::rrd::{Footer, RrdWriter};
 use zson_sim::category::Category;
 use zson_sim::dataset::TaskKind;
 use zson_sim::generator::Split;
@@ -449,7 +449,7 @@ impl Trainer {
     fn write_rrd(&self) -> Result<()> {
         let path = self.options.rrd();
         let tmp = path.with_extension("rrd.tmp");
-        let mut w = RrdWriter::create_bare(&tmp, "zson-train")?;
+        let mut w = RrdWriter::create_bare(&tmp, "zson-train", Footer::Written)?;
         let steps: Vec<i64> = self.rows.iter().map(|r| r[1] as i64).collect();
         let columns: Vec<(&str, Vec<f64>)> = CURVE_COLUMNS
             .iter()

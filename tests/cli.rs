@@ -43,6 +43,80 @@ fn verify_rrd(path: &Path) {
     );
 }
 
+/// `scripts/rrd_content.py`'s lines for `path` without the file's name: each recording's digest
+/// of rows as rerun's Python SDK reads them, its row count and its id.
+fn rrd_content(path: &Path) -> Vec<String> {
+    let env = PythonEnv::locate();
+    let mut cmd = env.python().expect("python");
+    cmd.arg(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scripts/rrd_content.py"
+    ))
+    .arg(path);
+    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
+    assert!(ok, "rrd_content.py {}: {err}", path.display());
+    out.lines()
+        .map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            format!("{} {} {}", w[0], w[1], w[3])
+        })
+        .collect()
+}
+
+/// `--no-rrd-footer` leaves out rerun's footer and nothing else: the SDK reads the same rows,
+/// the file is smaller by the manifests, and `rerun rrd verify` accepts it once told not to
+/// look for footers (and, by default, says what is missing).
+#[test]
+fn an_rrd_without_footer_holds_the_same_content() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, extra: &[&str]| {
+        let rrd = dir.path().join(name);
+        let mut args = vec![
+            "--task",
+            "imagenav",
+            "--config",
+            "A",
+            "--agent",
+            "random",
+            "--episodes",
+            "4",
+            "--record",
+            rrd.to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = run(EVAL, &args);
+        assert!(o.status.success(), "{}", text(&o));
+        rrd
+    };
+    let full = write("full.rrd", &[]);
+    let bare = write("bare.rrd", &["--no-rrd-footer"]);
+    let (full_len, bare_len) = (
+        std::fs::metadata(&full).unwrap().len(),
+        std::fs::metadata(&bare).unwrap().len(),
+    );
+    // Five manifests (the blueprint's and four episodes'), each over 30 KB.
+    assert!(
+        full_len > bare_len + 4 * 30_000,
+        "{full_len} against {bare_len}"
+    );
+    let content = rrd_content(&full);
+    assert_eq!(content.len(), 4, "{content:?}");
+    assert_eq!(rrd_content(&bare), content);
+    verify_rrd(&full);
+    let env = PythonEnv::locate();
+    let verify = |extra: &[&str]| {
+        let mut cmd = env.rerun().expect("rerun CLI");
+        cmd.args(["rrd", "verify"]).args(extra).arg(&bare);
+        PythonEnv::run(cmd, "rerun").expect("rerun runs")
+    };
+    let (ok, out, err) = verify(&[]);
+    assert!(!ok && err.contains("Missing RRD footer"), "{out}\n{err}");
+    let (ok, out, err) = verify(&["--check-footers=false"]);
+    assert!(ok, "{out}\n{err}");
+}
+
 /// A chart's values as scripts/read_plot.py reads them back out of its SVG.
 fn read_plot(svg: &Path) -> serde_json::Value {
     let env = PythonEnv::locate();

@@ -9,6 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use zson::eval::{self, EvalOptions};
 use zson::summary::Summary;
 use zson_agent::registry::AGENTS;
+use zson_record::rrd::Footer;
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::TaskKind;
@@ -93,6 +94,12 @@ struct Args {
     /// Write a rerun recording (one recording per episode) to this .rrd file.
     #[arg(long, value_name = "OUT.rrd")]
     record: Option<PathBuf>,
+
+    /// Leave rerun's footer out of the .rrd: the manifests (one per episode, about 37 KB each)
+    /// that let a Rerun server or catalog fetch chunks without reading the file. The viewer does
+    /// not need them; `rerun rrd verify` then needs --check-footers=false.
+    #[arg(long, requires = "record")]
+    no_rrd_footer: bool,
 
     /// Write an MCAP recording (Foxglove schemas) to this .mcap file.
     #[arg(long, value_name = "OUT.mcap")]
@@ -333,6 +340,11 @@ fn options(a: &Args) -> Result<EvalOptions> {
         shard,
         resume: a.resume,
         record: a.record.clone(),
+        rrd_footer: if a.no_rrd_footer {
+            Footer::Omitted
+        } else {
+            Footer::Written
+        },
         mcap: a.mcap.clone(),
         out: Some(a.out.clone()),
         jpeg_quality: a.jpeg_quality,

@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use zson_agent::semnav;
+use zson_record::rrd::Footer;
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::TaskKind;
@@ -57,6 +58,8 @@ pub struct EvalOptions {
     pub resume: bool,
     /// Write a rerun recording here.
     pub record: Option<PathBuf>,
+    /// Whether the `.rrd` ends with rerun's footer of manifests.
+    pub rrd_footer: Footer,
     /// Write an MCAP recording here.
     pub mcap: Option<PathBuf>,
     /// Folder of `episodes.parquet` (and the program's `summary.json`).
@@ -95,6 +98,7 @@ impl EvalOptions {
             shard: None,
             resume: false,
             record: None,
+            rrd_footer: Footer::Written,
             mcap: None,
             out: None,
             jpeg_quality: DEFAULT_JPEG_QUALITY,

@@ -86,7 +86,7 @@ impl Sinks {
             .as_deref()
             .map(|p| {
                 make_file(p, "--record", made, |p| {
-                    RrdWriter::create(p, APPLICATION_ID)
+                    RrdWriter::create(p, APPLICATION_ID, opts.rrd_footer)
                 })
             })
             .transpose()?;

@@ -15,7 +15,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use zson_record::fixture;
 use zson_record::mcap::McapWriter;
-use zson_record::rrd::{RrdWriter, StreamError};
+use zson_record::rrd::{Footer, RrdWriter, StreamError};
 use zson_record::schema::{EpisodeRecord, SceneBox};
 
 fn random_agent_episode() -> EpisodeRecord {
@@ -45,11 +45,19 @@ fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("a temporary folder");
     let ep = random_agent_episode();
     let mut g = c.benchmark_group("sinks_random_agent_episode");
-    let rrd = RrdWriter::create(&dir.path().join("bench.rrd"), "zson").expect("an .rrd");
-    let encoder = rrd.encoder();
-    g.bench_function("rrd_encode", |b| {
-        b.iter(|| encoder.episode(&ep, 1).expect("an encoded episode"))
-    });
+    // zson's default file, with rerun's footer, and without it (`--no-rrd-footer`): the
+    // manifest's share of the encoding.
+    for (name, footer) in [
+        ("rrd_encode", Footer::Written),
+        ("rrd_encode_no_footer", Footer::Omitted),
+    ] {
+        let rrd = RrdWriter::create(&dir.path().join(format!("{name}.rrd")), "zson", footer)
+            .expect("an .rrd");
+        let encoder = rrd.encoder();
+        g.bench_function(name, |b| {
+            b.iter(|| encoder.episode(&ep, 1).expect("an encoded episode"))
+        });
+    }
     // The same episode through rerun's public SDK, a RecordingStream to memory, flushed and
     // encoded to .rrd bytes (what a file sink would write): its rows logged, or zson's chunks
     // sent for the stream to encode.

@@ -81,12 +81,15 @@ impl EpisodeSink for TableWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rrd::Footer;
 
     #[test]
     fn every_writer_takes_episodes_through_the_trait() {
         let dir = tempfile::tempdir().unwrap();
         let sinks: Vec<Box<dyn EpisodeSink>> = vec![
-            Box::new(RrdWriter::create(&dir.path().join("r.rrd"), "zson_test").unwrap()),
+            Box::new(
+                RrdWriter::create(&dir.path().join("r.rrd"), "zson_test", Footer::Written).unwrap(),
+            ),
             Box::new(McapWriter::create(&dir.path().join("r.mcap")).unwrap()),
             Box::new({
                 let mut w = TableWriter::new(&dir.path().join("r.parquet"));

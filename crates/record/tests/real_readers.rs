@@ -194,7 +194,9 @@ fn the_public_sdk_and_zsons_writer_log_the_same_content() {
     let mut ep = zson_record::fixture::episode("synth/val/0", 3, 6);
     ep.steps[2].goal_similarity = Some(0.25);
     let ours = dir.path().join("ours.rrd");
-    let mut w = zson_record::rrd::RrdWriter::create(&ours, "zson_eval").unwrap();
+    let mut w =
+        zson_record::rrd::RrdWriter::create(&ours, "zson_eval", zson_record::rrd::Footer::Written)
+            .unwrap();
     w.write(&ep, 0).unwrap();
     w.finish().unwrap();
     // Through the SDK's file sink: its rows logged, and zson's chunks encoded by the SDK.

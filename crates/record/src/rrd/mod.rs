@@ -21,7 +21,7 @@ pub use log::{
 };
 pub use paths::TIMELINE;
 pub use transport::ROWS_PER_CHUNK;
-pub use writer::{EncodedStores, RrdEncoder, RrdError, RrdWriter, copy_episodes};
+pub use writer::{EncodedStores, Footer, RrdEncoder, RrdError, RrdWriter, copy_episodes};
 
 #[cfg(test)]
 mod tests {
@@ -88,8 +88,8 @@ mod tests {
     use crate::fixture;
     use crate::schema::EpisodeRecord;
 
-    fn write(path: &Path, eps: &[EpisodeRecord]) {
-        let mut w = RrdWriter::create(path, "zson_test").unwrap();
+    fn write(path: &Path, eps: &[EpisodeRecord], footer: Footer) {
+        let mut w = RrdWriter::create(path, "zson_test", footer).unwrap();
         for (i, e) in eps.iter().enumerate() {
             w.write(e, i as u64).unwrap();
         }
@@ -100,25 +100,62 @@ mod tests {
     fn the_same_episodes_give_the_same_bytes() {
         let dir = tempfile::tempdir().unwrap();
         let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 70)).collect();
-        let (a, b) = (dir.path().join("a.rrd"), dir.path().join("b.rrd"));
-        write(&a, &eps);
-        write(&b, &eps);
-        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        for footer in [Footer::Omitted, Footer::Written] {
+            let (a, b) = (dir.path().join("a.rrd"), dir.path().join("b.rrd"));
+            write(&a, &eps, footer);
+            write(&b, &eps, footer);
+            assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        }
+    }
+
+    /// Without a footer the file is the footered one cut before its end marker, and rerun's
+    /// decoder reads every message of it.
+    #[test]
+    fn a_file_without_footer_is_the_stream_before_the_end_marker() {
+        use re_log_encoding::Decodable as _;
+        use rerun::external::re_log_encoding::DecoderApp;
+        let dir = tempfile::tempdir().unwrap();
+        let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 9)).collect();
+        let (bare, full) = (dir.path().join("bare.rrd"), dir.path().join("full.rrd"));
+        write(&bare, &eps, Footer::Omitted);
+        write(&full, &eps, Footer::Written);
+        let (bare, full) = (std::fs::read(&bare).unwrap(), std::fs::read(&full).unwrap());
+        assert!(
+            full.len() > bare.len() + 3 * 1000,
+            "{} {}",
+            full.len(),
+            bare.len()
+        );
+        assert_eq!(full[..bare.len()], bare[..]);
+        let end = &full[bare.len()..bare.len() + MessageHeader::ENCODED_SIZE_BYTES];
+        assert!(matches!(
+            MessageHeader::from_rrd_bytes(end).unwrap().kind,
+            MessageKind::End
+        ));
+        let messages: Vec<_> = DecoderApp::decode_lazy(std::io::Cursor::new(bare))
+            .collect::<Result<_, _>>()
+            .unwrap();
+        let stores: std::collections::BTreeSet<_> =
+            messages.iter().map(|m| m.store_id().clone()).collect();
+        assert_eq!(stores.len(), 1 + eps.len());
+        assert!(messages.len() > 3 * 20, "{} messages", messages.len());
     }
 
     #[test]
     fn copying_episodes_gives_the_same_bytes() {
         let dir = tempfile::tempdir().unwrap();
         let eps: Vec<_> = (0..3).map(|i| fixture::episode("s/0", i, 20)).collect();
-        let full = dir.path().join("full.rrd");
-        write(&full, &eps);
-        let copy = dir.path().join("copy.rrd");
-        let mut w = RrdWriter::create(&copy, "zson_test").unwrap();
-        let ids = copy_episodes(&full, &mut w, 2).unwrap();
-        assert_eq!(ids, vec!["s/0/0".to_string(), "s/0/1".to_string()]);
-        w.write(&eps[2], 2).unwrap();
-        w.finish().unwrap();
-        assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&copy).unwrap());
+        for footer in [Footer::Omitted, Footer::Written] {
+            let full = dir.path().join("full.rrd");
+            write(&full, &eps, footer);
+            let copy = dir.path().join("copy.rrd");
+            let mut w = RrdWriter::create(&copy, "zson_test", footer).unwrap();
+            let ids = copy_episodes(&full, &mut w, 2).unwrap();
+            assert_eq!(ids, vec!["s/0/0".to_string(), "s/0/1".to_string()]);
+            w.write(&eps[2], 2).unwrap();
+            w.finish().unwrap();
+            assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&copy).unwrap());
+        }
     }
 
     /// Episodes encoded on other threads, finishing in any order, then appended in run order:
@@ -135,9 +172,9 @@ mod tests {
             .map(|(i, &n)| fixture::episode("s/0", i as u32, n))
             .collect();
         let direct = dir.path().join("direct.rrd");
-        write(&direct, &eps);
+        write(&direct, &eps, Footer::Written);
         let path = dir.path().join("threads.rrd");
-        let mut w = RrdWriter::create(&path, "zson_test").unwrap();
+        let mut w = RrdWriter::create(&path, "zson_test", Footer::Written).unwrap();
         let encoder = w.encoder();
         let mut encoded: Vec<(usize, EncodedStores)> = std::thread::scope(|s| {
             let handles: Vec<_> = eps

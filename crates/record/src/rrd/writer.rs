@@ -1,5 +1,6 @@
 //! The `.rrd` file: episodes appended as recordings of one rerun stream, with the blueprint first
-//! and the footer rewritten after each episode; and copying episodes from another file (`--resume`).
+//! and, when asked for, rerun's footer of manifests at the end; and copying episodes from another
+//! file (`--resume`).
 
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
@@ -38,25 +39,47 @@ pub enum RrdError {
     },
 }
 
+/// Whether an `.rrd` ends with rerun's footer: one manifest a recording, listing each chunk's
+/// place, entity, components and time range, so that a Rerun server or catalog can fetch chunks
+/// without reading the stream. Rerun's encoder writes it and `rerun rrd verify` checks for it by
+/// default, so zson writes it too; the viewer reads the stream and does not need it. Each
+/// manifest carries the recording's whole schema uncompressed, about 37 KB an episode, so for
+/// short episodes it is the largest part of the file and leaving it out (`--no-rrd-footer`)
+/// makes files much smaller (`rerun rrd filter` on such a file writes one with a footer).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Footer {
+    /// Rerun's footer, as its own encoder writes it.
+    #[default]
+    Written,
+    /// No footer: the stream ends after its last message (`rerun rrd verify` then needs
+    /// `--check-footers=false`).
+    Omitted,
+}
+
+/// The footer being built: each store's manifest, encoded as soon as the store is complete, in
+/// file order (rerun's own encoder keeps them in a hash map, written in a per-process random
+/// order, and in memory until the end). An anonymous temporary file, so memory stays flat.
+struct FooterFile {
+    file: BufWriter<File>,
+    /// Length and running checksum of `file`.
+    len: u64,
+    hash: xxhash_rust::xxh32::Xxh32,
+}
+
 /// Writes a run's episodes to one `.rrd` file.
 pub struct RrdWriter {
     path: PathBuf,
     /// The file, its stream header written; messages arrive encoded (see [`EncodedStores`]).
     file: BufWriter<File>,
     application_id: &'static str,
-    /// The footer so far: each store's manifest, encoded as soon as the store is complete, in
-    /// file order (rerun's own encoder keeps them in a hash map, written in a per-process random
-    /// order, and in memory until the end). An anonymous temporary file, so memory stays flat.
-    footer: BufWriter<File>,
-    /// Length and running checksum of `footer`.
-    footer_len: u64,
-    footer_hash: xxhash_rust::xxh32::Xxh32,
+    /// The footer so far, when the file has one.
+    footer: Option<FooterFile>,
     /// Bytes written to the `.rrd` so far.
     written: u64,
 }
 
-/// Whole stores' messages encoded as the `.rrd` holds them, with each store's footer manifest
-/// whose chunk offsets count from the start of these bytes. Encoding is most of the sink's work
+/// Whole stores' messages encoded as the `.rrd` holds them, with (for a file with a footer) each
+/// store's footer manifest, whose chunk offsets count from the start of these bytes. Encoding is most of the sink's work
 /// and needs nothing of the file, so it runs on any thread ([`RrdEncoder`]); the writer only
 /// appends the bytes and moves the offsets to where they landed.
 #[derive(Debug)]
@@ -66,8 +89,9 @@ pub struct EncodedStores {
 }
 
 impl EncodedStores {
-    /// Encodes `messages` (whole stores, each store's messages contiguous).
-    pub(super) fn new(messages: &[Message]) -> Result<Self, String> {
+    /// Encodes `messages` (whole stores, each store's messages contiguous), with their manifests
+    /// when `footer` is [`Footer::Written`].
+    pub(super) fn new(messages: &[Message], footer: Footer) -> Result<Self, String> {
         let header = MessageHeader::ENCODED_SIZE_BYTES as u64;
         let mut bytes = Vec::new();
         let mut manifests = Vec::new();
@@ -89,6 +113,9 @@ impl EncodedStores {
                 start: start + header,
                 len: bytes.len() as u64 - start - header,
             };
+            if footer == Footer::Omitted {
+                continue;
+            }
             if let LogMsg::ArrowMsg(store, msg) = m {
                 if open.as_ref().is_some_and(|(s, _)| s != store) {
                     manifests.extend(open.take().map(manifest).transpose()?);
@@ -124,6 +151,7 @@ impl EncodedStores {
 pub struct RrdEncoder {
     path: PathBuf,
     application_id: &'static str,
+    footer: Footer,
 }
 
 impl RrdEncoder {
@@ -131,7 +159,7 @@ impl RrdEncoder {
     /// it, so it must be the same whenever the same episode is written).
     pub fn episode(&self, ep: &EpisodeRecord, ordinal: u64) -> Result<EncodedStores, RrdError> {
         episode_messages(self.application_id, ep, ordinal)
-            .and_then(|m| EncodedStores::new(&m))
+            .and_then(|m| EncodedStores::new(&m, self.footer))
             .map_err(|message| RrdError::Rerun {
                 path: self.path.clone(),
                 message,
@@ -141,8 +169,12 @@ impl RrdEncoder {
 
 impl RrdWriter {
     /// Creates (truncates) the file and writes the application's default blueprint.
-    pub fn create(path: &Path, application_id: &'static str) -> Result<Self, RrdError> {
-        let mut w = Self::create_bare(path, application_id)?;
+    pub fn create(
+        path: &Path,
+        application_id: &'static str,
+        footer: Footer,
+    ) -> Result<Self, RrdError> {
+        let mut w = Self::create_bare(path, application_id, footer)?;
         let blueprint = blueprint_messages(application_id).map_err(|m| w.rerun(m))?;
         w.append(&blueprint)?;
         Ok(w)
@@ -150,7 +182,11 @@ impl RrdWriter {
 
     /// Creates (truncates) the file without a blueprint (for recordings other than episodes,
     /// such as training curves, which rerun's default layout shows well).
-    pub fn create_bare(path: &Path, application_id: &'static str) -> Result<Self, RrdError> {
+    pub fn create_bare(
+        path: &Path,
+        application_id: &'static str,
+        footer: Footer,
+    ) -> Result<Self, RrdError> {
         let file = File::create(path).map_err(|source| RrdError::Io {
             path: path.to_path_buf(),
             source,
@@ -176,17 +212,24 @@ impl RrdWriter {
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        let footer = tempfile::tempfile_in(dir).map_err(|source| RrdError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let footer = match footer {
+            Footer::Omitted => None,
+            Footer::Written => Some(FooterFile {
+                file: BufWriter::new(tempfile::tempfile_in(dir).map_err(|source| {
+                    RrdError::Io {
+                        path: path.to_path_buf(),
+                        source,
+                    }
+                })?),
+                len: 0,
+                hash: xxhash_rust::xxh32::Xxh32::new(StreamFooter::CRC_SEED),
+            }),
+        };
         let w = Self {
             path: path.to_path_buf(),
             file,
             application_id,
-            footer: BufWriter::new(footer),
-            footer_len: 0,
-            footer_hash: xxhash_rust::xxh32::Xxh32::new(StreamFooter::CRC_SEED),
+            footer,
             written: stream_header.len() as u64,
         };
         Ok(w)
@@ -230,7 +273,8 @@ impl RrdWriter {
     }
 
     pub(super) fn append(&mut self, messages: &[Message]) -> Result<(), RrdError> {
-        let encoded = EncodedStores::new(messages).map_err(|m| self.rerun(m))?;
+        let encoded =
+            EncodedStores::new(messages, self.footer_kind()).map_err(|m| self.rerun(m))?;
         self.append_encoded(encoded)
     }
 
@@ -239,11 +283,20 @@ impl RrdWriter {
         &self.path
     }
 
+    /// Whether the file gets a footer.
+    pub fn footer_kind(&self) -> Footer {
+        match self.footer {
+            Some(_) => Footer::Written,
+            None => Footer::Omitted,
+        }
+    }
+
     /// The encoder of this writer's episodes, for other threads.
     pub fn encoder(&self) -> RrdEncoder {
         RrdEncoder {
             path: self.path.clone(),
             application_id: self.application_id,
+            footer: self.footer_kind(),
         }
     }
 
@@ -260,20 +313,27 @@ impl RrdWriter {
             .map_err(|e| io(&self.path, e))?;
         let base = self.written;
         self.written += encoded.bytes.len() as u64;
-        for m in encoded.manifests {
-            let m = moved(m, base).map_err(|e| self.rerun(e))?;
-            let proto = m.to_transport(()).map_err(|e| self.rerun(e))?;
-            // A footer with one manifest encodes as that manifest's entry of the repeated field:
-            // the entries of all stores, one after the other, are the footer with all of them.
-            let bytes = re_protos::log_msg::v1alpha1::RrdFooter {
-                manifests: vec![proto],
+        if let Some(footer) = &mut self.footer {
+            for m in encoded.manifests {
+                let rerun = |e: &dyn std::fmt::Display| RrdError::Rerun {
+                    path: self.path.clone(),
+                    message: e.to_string(),
+                };
+                let m = moved(m, base).map_err(|e| rerun(&e))?;
+                let proto = m.to_transport(()).map_err(|e| rerun(&e))?;
+                // A footer with one manifest encodes as that manifest's entry of the repeated
+                // field: the entries of all stores, one after the other, are the footer with all.
+                let bytes = re_protos::log_msg::v1alpha1::RrdFooter {
+                    manifests: vec![proto],
+                }
+                .encode_to_vec();
+                footer.hash.update(&bytes);
+                footer.len += bytes.len() as u64;
+                footer
+                    .file
+                    .write_all(&bytes)
+                    .map_err(|e| io(&self.path, e))?;
             }
-            .encode_to_vec();
-            self.footer_hash.update(&bytes);
-            self.footer_len += bytes.len() as u64;
-            self.footer
-                .write_all(&bytes)
-                .map_err(|e| io(&self.path, e))?;
         }
         self.file.flush().map_err(|e| io(&self.path, e))
     }
@@ -285,10 +345,14 @@ impl RrdWriter {
         self.append_encoded(encoded)
     }
 
-    /// Closes the stream with rerun's end marker and footer (the manifests that let readers
-    /// find each recording's chunks without a scan) and flushes the file.
+    /// Closes the stream, with rerun's end marker and footer (the manifests that let readers
+    /// find each recording's chunks without a scan) when the file has one, and flushes the file.
     pub fn finish(self) -> Result<(), RrdError> {
         let path = self.path.clone();
+        let Some(footer) = self.footer else {
+            let mut file = self.file;
+            return file.flush().map_err(|source| RrdError::Io { path, source });
+        };
         let io = |source| RrdError::Io {
             path: path.clone(),
             source,
@@ -302,17 +366,17 @@ impl RrdWriter {
         let mut out = Vec::new();
         MessageHeader {
             kind: MessageKind::End,
-            len: self.footer_len,
+            len: footer.len,
         }
         .to_rrd_bytes(&mut out)
         .map_err(|e| err(&e))?;
         let footer_offset = self.written + out.len() as u64;
         let mut file = self.file;
         file.write_all(&out).map_err(io)?;
-        let mut footer = self.footer.into_inner().map_err(|e| io(e.into_error()))?;
-        footer.seek(SeekFrom::Start(0)).map_err(io)?;
-        let copied = std::io::copy(&mut footer, &mut file).map_err(io)?;
-        if copied != self.footer_len {
+        let mut manifests = footer.file.into_inner().map_err(|e| io(e.into_error()))?;
+        manifests.seek(SeekFrom::Start(0)).map_err(io)?;
+        let copied = std::io::copy(&mut manifests, &mut file).map_err(io)?;
+        if copied != footer.len {
             return Err(err(&"the footer's temporary file came back short"));
         }
         let mut tail = Vec::new();
@@ -322,9 +386,9 @@ impl RrdWriter {
             entries: vec![StreamFooterEntry {
                 rrd_footer_byte_span_from_start_excluding_header: re_span::Span {
                     start: footer_offset,
-                    len: self.footer_len,
+                    len: footer.len,
                 },
-                crc_excluding_header: self.footer_hash.digest(),
+                crc_excluding_header: footer.hash.digest(),
             }],
         }
         .to_rrd_bytes(&mut tail)
