@@ -21,7 +21,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use zson::eval::{self, EvalOptions};
 use zson_record::schema::ImageData;
 use zson_sim::config::AgentConfig;
-use zson_sim::dataset::TaskKind;
+use zson_sim::dataset::{TaskKind, load_scene};
 use zson_sim::generator::SceneGenerator;
 use zson_sim::geom::Vec2;
 use zson_sim::geometry::SceneGeometry;
@@ -133,16 +133,10 @@ fn main_job(c: &mut Criterion) {
         .iter()
         .take(20)
         .map(|p| {
-            let scene = generator
-                .from_scene_id(&p.episode.scene_id)
-                .expect("a val house")
-                .expect("its scene");
+            let scene = load_scene(&p.episode.scene_id, None, &generator).expect("a val house");
             let geo = SceneGeometry::new(scene).expect("its geometry");
-            (
-                geo,
-                Vec2::from(p.episode.start_position),
-                p.episode.start_heading,
-            )
+            let start = Vec2::from(p.episode.start_position);
+            (geo, start, p.episode.start_heading)
         })
         .collect();
     let cam = AgentConfig::B.camera;

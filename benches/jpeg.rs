@@ -15,7 +15,7 @@ use zson_agent::encoder::goal_view;
 use zson_record::schema::ImageData;
 use zson_record::tools::PythonEnv;
 use zson_sim::config::AgentConfig;
-use zson_sim::dataset::TaskKind;
+use zson_sim::dataset::{TaskKind, load_scene};
 use zson_sim::generator::SceneGenerator;
 use zson_sim::geometry::SceneGeometry;
 use zson_sim::render::Frame;
@@ -33,10 +33,7 @@ fn frames(config: AgentConfig) -> Vec<Frame> {
         .expect("the plan")
         .iter()
         .map(|p| {
-            let scene = generator
-                .from_scene_id(&p.episode.scene_id)
-                .expect("a val house")
-                .expect("its scene");
+            let scene = load_scene(&p.episode.scene_id, None, &generator).expect("a val house");
             let geo = SceneGeometry::new(scene).expect("its geometry");
             let Goal::Image { position, heading } = p.episode.goal else {
                 panic!("ImageNav episodes have image goals");
