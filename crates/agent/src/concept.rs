@@ -18,14 +18,15 @@
 //! always gives the same vector.
 
 use std::borrow::Cow;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 
 use zson_sim::category::Category;
-use zson_sim::geometry::SemanticKind;
 use zson_sim::rng::{Rng, seed_for};
+use zson_sim::room::RoomType;
 
 use crate::encoder::{EncoderError, GoalEncoder, View, normalize};
-use zson_sim::room::RoomType;
+use crate::shown::Shown;
+use crate::vocab::{FAMILIES, Meaning, STOP_WORDS, lookup, words};
 
 /// The concept encoder's parameters (see the module documentation).
 #[derive(Debug, Clone, PartialEq)]
@@ -64,63 +65,6 @@ impl Default for ConceptParams {
     }
 }
 
-/// Look-alike families: categories that look alike in real homes and here.
-const FAMILIES: [(&str, &[Category]); 3] = [
-    (
-        "storage",
-        &[
-            Category::Dresser,
-            Category::Cabinet,
-            Category::ChestOfDrawers,
-        ],
-    ),
-    ("table_like", &[Category::Desk, Category::Table]),
-    ("seat_like", &[Category::Sofa, Category::Seating]),
-];
-
-/// Words that name a category or a room other than by its own name.
-const SYNONYMS: [(&str, &str); 33] = [
-    ("couch", "sofa"),
-    ("settee", "sofa"),
-    ("tv", "tv_monitor"),
-    ("television", "tv_monitor"),
-    ("monitor", "tv_monitor"),
-    ("screen", "tv_monitor"),
-    ("fridge", "refrigerator"),
-    ("oven", "stove"),
-    ("cooker", "stove"),
-    ("drawers", "chest_of_drawers"),
-    ("houseplant", "plant"),
-    ("flowers", "plant"),
-    ("bath", "bathtub"),
-    ("tub", "bathtub"),
-    ("wc", "toilet"),
-    ("lavatory", "toilet"),
-    ("painting", "picture"),
-    ("photo", "picture"),
-    ("poster", "picture"),
-    ("armchair", "chair"),
-    ("bench", "seating"),
-    ("wardrobe", "cabinet"),
-    ("cupboard", "cabinet"),
-    ("treadmill", "gym_equipment"),
-    ("basin", "sink"),
-    ("worktop", "counter"),
-    ("pillow", "cushion"),
-    ("lounge", "living_room"),
-    ("study", "office"),
-    ("corridor", "hallway"),
-    ("hall", "hallway"),
-    ("kitchenette", "kitchen"),
-    ("restroom", "bathroom"),
-];
-
-/// Words that carry no concept.
-const STOP_WORDS: [&str; 16] = [
-    "a", "an", "the", "of", "in", "and", "with", "to", "find", "go", "near", "next", "by", "on",
-    "some", "any",
-];
-
 /// The concept encoder.
 #[derive(Debug, Clone)]
 pub struct ConceptEncoder {
@@ -129,24 +73,6 @@ pub struct ConceptEncoder {
     common: Vec<f32>,
     image_dir: Vec<f32>,
     text_dir: Vec<f32>,
-}
-
-/// What a word or phrase means to the encoder.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Meaning {
-    Object(Category),
-    Room(RoomType),
-}
-
-fn lookup(word: &str) -> Option<Meaning> {
-    let w = SYNONYMS
-        .iter()
-        .find(|(s, _)| *s == word)
-        .map_or(word, |(_, to)| *to);
-    if let Some(c) = Category::from_name(w) {
-        return Some(Meaning::Object(c));
-    }
-    RoomType::from_name(w).map(Meaning::Room)
 }
 
 impl ConceptEncoder {
@@ -223,10 +149,7 @@ impl ConceptEncoder {
                 .iter_mut()
                 .zip(v.iter())
                 .for_each(|(x, y)| *x += w * y);
-            let name = match m {
-                Meaning::Object(c) => c.name(),
-                Meaning::Room(r) => r.name(),
-            };
+            let name = m.name();
             key.push_str(&format!("/{name}:{area:.3}"));
         }
         self.finish(content, &self.image_dir, &key)
@@ -242,36 +165,6 @@ impl ConceptEncoder {
         }
         normalize(&mut content);
         content
-    }
-
-    /// The words of a text, with multi-word names ("chest of drawers", "living room") joined.
-    fn words(text: &str) -> Vec<String> {
-        let lower = text.to_lowercase();
-        let raw: Vec<&str> = lower
-            .split(|c: char| !c.is_alphanumeric())
-            .filter(|w| !w.is_empty())
-            .collect();
-        let mut out = Vec::new();
-        let mut i = 0;
-        while i < raw.len() {
-            // Longest phrase first: three words, then two, then one.
-            let mut taken = 1;
-            for n in (2..=3).rev() {
-                if i + n <= raw.len() {
-                    let phrase = raw[i..i + n].join("_");
-                    if lookup(&phrase).is_some() {
-                        out.push(phrase);
-                        taken = n;
-                        break;
-                    }
-                }
-            }
-            if taken == 1 {
-                out.push(raw[i].to_string());
-            }
-            i += taken;
-        }
-        out
     }
 }
 
@@ -313,55 +206,12 @@ impl GoalEncoder for ConceptEncoder {
     }
 
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {
-        let frame = view.frame;
-        if frame.semantic.len() != frame.width * frame.height || frame.semantic.is_empty() {
-            return Err(EncoderError::MissingOutput {
-                encoder: "concept",
-                what: "semantic pixels",
-            });
-        }
-        let labels = view.labels;
-        let mut shown: Vec<(Meaning, f32)> = Vec::new();
-        // Rooms in id order (a map that keeps it): several rooms of one kind sum their areas,
-        // and a sum of three in hash order differed from run to run in its last bit (found as
-        // training that did not repeat itself).
-        let mut rooms: BTreeMap<u16, f32> = BTreeMap::new();
-        let mut objects: HashMap<Category, f32> = HashMap::new();
-        for (id, fraction) in frame.coverage() {
-            let Some(info) = labels.info(id) else {
-                continue;
-            };
-            match info.kind {
-                SemanticKind::Object(c) => *objects.entry(c).or_default() += fraction,
-                SemanticKind::Floor | SemanticKind::Wall | SemanticKind::Ceiling => {
-                    if let Some(r) = info.room {
-                        *rooms.entry(r).or_default() += fraction;
-                    }
-                }
-                SemanticKind::Void => {}
-            }
-        }
-        // Sorted, so that the sum (and the noise key) does not depend on hash order.
-        let mut objects: Vec<(Category, f32)> = objects.into_iter().collect();
-        objects.sort_by_key(|(c, _)| c.index());
-        shown.extend(objects.into_iter().map(|(c, a)| (Meaning::Object(c), a)));
-        let mut kinds: Vec<(RoomType, f32)> = Vec::new();
-        for (r, area) in rooms {
-            if let Some(kind) = labels.room_type(r) {
-                match kinds.iter_mut().find(|(k, _)| *k == kind) {
-                    Some((_, a)) => *a += area,
-                    None => kinds.push((kind, area)),
-                }
-            }
-        }
-        kinds.sort_by_key(|(k, _)| k.name());
-        shown.extend(kinds.into_iter().map(|(r, a)| (Meaning::Room(r), a)));
-        Ok(self.image_of(&shown))
+        Ok(self.image_of(&Shown::of(&view, "concept")?.meanings()))
     }
 
     fn embed_text(&self, text: &str) -> Result<Vec<f32>, EncoderError> {
         let mut content = vec![0.0f32; self.params.dim];
-        for word in Self::words(text) {
+        for word in words(text) {
             if STOP_WORDS.contains(&word.as_str()) {
                 continue;
             }
@@ -393,7 +243,7 @@ mod tests {
     use zson_sim::generator::{SceneGenerator, Split};
     use zson_sim::geom::{Vec2, heading_of};
     use zson_sim::geometry::SceneGeometry;
-    use zson_sim::geometry::SemanticLabels;
+    use zson_sim::geometry::{SemanticKind, SemanticLabels};
     use zson_sim::nav::NavGrid;
     use zson_sim::render::{Frame, Outputs, Renderer};
     use zson_sim::task::Goal;

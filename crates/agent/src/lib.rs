@@ -50,7 +50,9 @@ pub mod ppo;
 pub mod registry;
 mod segments;
 pub mod semnav;
+pub mod shown;
 pub mod vecenv;
+pub mod vocab;
 
 /// The types most programs need, at the crate root.
 pub use encoder::{GoalEncoder, View};
