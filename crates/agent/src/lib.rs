@@ -53,6 +53,7 @@ pub mod semnav;
 pub mod shown;
 pub mod vecenv;
 pub mod vocab;
+pub mod zclip;
 
 /// The types most programs need, at the crate root.
 pub use encoder::{GoalEncoder, View};
