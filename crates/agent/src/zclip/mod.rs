@@ -4,8 +4,13 @@
 //! pixels and text only: the semantic pixels that write the captions are the training labels,
 //! never the model's input, so an agent using zclip has no privileged perception.
 //!
-//! This module holds the training data so far: [`captions`] (what a view is called) and [`views`]
-//! (which views of a house are drawn, and how).
+//! This module holds the training data, the model and its goal encoder so far: [`captions`]
+//! (what a view is called), [`views`] (which views of a house are drawn, and how), [`model`] (the
+//! towers and the loss) and [`encoder`] (a checkpoint's file and its [`GoalEncoder`]).
+//!
+//! [`GoalEncoder`]: crate::encoder::GoalEncoder
 
 pub mod captions;
+pub mod encoder;
+pub mod model;
 pub mod views;
