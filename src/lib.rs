@@ -28,3 +28,4 @@ pub mod eval;
 pub mod report;
 pub mod summary;
 pub mod train;
+pub mod train_clip;

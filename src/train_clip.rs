@@ -1,0 +1,432 @@
+//! Training zclip (`zson-train-clip`): batches of views of the train houses, each with one caption
+//! drawn from what it shows, through CLIP's contrastive loss; periodic evaluation on the val
+//! houses with the same alignment `zson-analyze clip` reports; checkpoints a run resumes from.
+//!
+//! Views come from a pool of houses: [`POOL`] houses are loaded at once and one is replaced
+//! after every step, walking a seeded shuffle of the train split, so each batch mixes many
+//! houses without rebuilding a house a view.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use tch::{Device, Tensor, nn};
+use zson_agent::adam::{Adam, AdamConfig};
+use zson_agent::framed;
+use zson_agent::vocab::Meaning;
+use zson_agent::zclip::captions::{self, named_objects, named_room};
+use zson_agent::zclip::encoder::{self, ZclipEncoder, ZclipHeader};
+use zson_agent::zclip::model::{Zclip, ZclipConfig, contrastive_loss};
+use zson_agent::zclip::views::{HouseViews, LabelledView};
+use zson_analysis::clip::{Alignment, alignment};
+use zson_sim::category::Category;
+use zson_sim::config::AgentConfig;
+use zson_sim::generator::{SceneGenerator, Split};
+use zson_sim::geometry::SceneGeometry;
+use zson_sim::rng::{Rng, seed_for};
+
+/// Houses loaded at once.
+pub const POOL: usize = 16;
+
+/// The columns of `curves.csv`.
+pub const CURVE_COLUMNS: [&str; 8] = [
+    "step",
+    "loss",
+    "temperature",
+    "text_to_image_top1",
+    "text_to_image_top5",
+    "image_to_text_top1",
+    "image_to_text_top5",
+    "modality_gap",
+];
+
+/// A zclip training run's options.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainClipOptions {
+    /// The run's folder.
+    pub out: PathBuf,
+    /// Optimiser steps in all.
+    pub steps: u64,
+    /// Views a step.
+    pub batch: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// Train-split houses drawn from.
+    pub houses: usize,
+    /// Val houses evaluated on.
+    pub eval_houses: usize,
+    /// Steps between evaluations and checkpoints.
+    pub eval_every: u64,
+    /// The seed of houses, views, captions and initial weights.
+    pub seed: u64,
+    /// The model's sizes.
+    pub config: ZclipConfig,
+    /// Continue the run in `out`.
+    #[serde(skip)]
+    pub resume: bool,
+}
+
+impl TrainClipOptions {
+    /// The defaults for a run in `out`.
+    pub fn new(out: PathBuf) -> Self {
+        Self {
+            out,
+            steps: 4000,
+            batch: 128,
+            lr: 5e-4,
+            houses: Split::Train.len(),
+            eval_houses: Split::Val.len(),
+            eval_every: 250,
+            seed: 0,
+            config: ZclipConfig::default(),
+            resume: false,
+        }
+    }
+
+    /// The checkpoint `--goal-encoder zclip:PATH` takes.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.out.join("zclip.ckpt")
+    }
+
+    /// What `--resume` needs besides the checkpoint: the optimiser's moments and the step.
+    pub fn trainer(&self) -> PathBuf {
+        self.out.join("trainer.state")
+    }
+
+    /// The training and evaluation curves.
+    pub fn csv(&self) -> PathBuf {
+        self.out.join("curves.csv")
+    }
+}
+
+/// One evaluation on the val houses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// At this step.
+    pub step: u64,
+    /// What `zson-analyze clip` reports.
+    pub alignment: Alignment,
+}
+
+/// A training run in progress.
+pub struct TrainClip {
+    /// Its options.
+    pub options: TrainClipOptions,
+    /// Steps taken.
+    pub step: u64,
+    /// The last step's loss.
+    pub loss: f64,
+    vs: nn::VarStore,
+    model: Zclip,
+    adam: Adam,
+    order: Vec<usize>,
+    pool: Vec<HouseViews>,
+    next_house: usize,
+    csv: std::io::BufWriter<std::fs::File>,
+}
+
+const TRAINER_MAGIC: &[u8; 8] = b"ZSONZCTR";
+const TRAINER_FORMAT: u32 = 1;
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct TrainerState {
+    options: TrainClipOptions,
+    step: u64,
+}
+
+fn house(index: usize) -> Result<HouseViews> {
+    let scene = SceneGenerator::new()
+        .split_scene(Split::Train, index)
+        .with_context(|| format!("generating train house {index}"))?;
+    Ok(HouseViews::new(
+        Arc::new(SceneGeometry::new(scene)?),
+        AgentConfig::A,
+    ))
+}
+
+/// The options other than `steps` (and `resume`) in which `now` differs from `then`, as
+/// "name: then → now".
+fn changed_options(then: &TrainClipOptions, now: &TrainClipOptions) -> Result<Vec<String>> {
+    let (a, b) = (serde_json::to_value(then)?, serde_json::to_value(now)?);
+    let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else {
+        bail!("options do not serialise as an object");
+    };
+    Ok(a.iter()
+        .filter(|(k, v)| k.as_str() != "steps" && b.get(k.as_str()) != Some(v))
+        .map(|(k, v)| {
+            let now = b.get(k.as_str()).map_or("none".into(), |x| x.to_string());
+            format!("--{}: {v} → {now}", k.replace('_', "-"))
+        })
+        .collect())
+}
+
+/// The houses of the pool after `step` steps: the first [`POOL`] of `order`, each slot then
+/// refilled by the step that replaced it (step `s` puts house `order[POOL + s − 1]` in slot
+/// `s mod POOL`), so a resumed run draws from the pool an uninterrupted one would.
+fn pool_at(order: &[usize], step: u64) -> Vec<usize> {
+    let n = POOL.min(order.len());
+    let mut pool: Vec<usize> = order[..n].to_vec();
+    let step = step as usize;
+    for (k, slot) in pool.iter_mut().enumerate() {
+        // The last step s in 1..=step with s mod n == k, if any.
+        if let Some(d) = step.checked_sub(k) {
+            let last = step - d % n;
+            if last >= 1 {
+                *slot = order[(n + last - 1) % order.len()];
+            }
+        }
+    }
+    pool
+}
+
+impl TrainClip {
+    /// Starts a run in `options.out`, or resumes the one there when `options.resume`.
+    pub fn start(options: TrainClipOptions) -> Result<Self> {
+        if options.houses == 0 || options.houses > Split::Train.len() {
+            bail!(
+                "--houses {}: expected 1 to {}",
+                options.houses,
+                Split::Train.len()
+            );
+        }
+        if options.batch < 2 {
+            bail!("--batch {}: expected at least 2", options.batch);
+        }
+        std::fs::create_dir_all(&options.out).with_context(|| {
+            format!("--out {}: cannot create the folder", options.out.display())
+        })?;
+        tch::manual_seed(seed_for(options.seed, "zclip/init") as i64);
+        let mut vs = nn::VarStore::new(Device::Cpu);
+        let model = Zclip::new(&vs.root(), options.config);
+        let mut adam = Adam::new(
+            &vs,
+            AdamConfig {
+                lr: options.lr,
+                beta1: 0.9,
+                beta2: 0.98,
+                eps: 1e-6,
+                weight_decay: 0.0,
+            },
+        );
+        let mut step = 0;
+        if options.resume {
+            let path = options.trainer();
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("--resume: {}", path.display()))?;
+            let (json, body) = framed::split(&bytes, TRAINER_MAGIC, TRAINER_FORMAT)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let state: TrainerState = serde_json::from_slice(json)
+                .with_context(|| format!("{}: its header", path.display()))?;
+            let differ = changed_options(&state.options, &options)?;
+            if !differ.is_empty() {
+                bail!(
+                    "--resume: {} was trained with other options ({}); only --steps may change",
+                    path.display(),
+                    differ.join(", ")
+                );
+            }
+            let (_, saved, _) = encoder::load(&options.checkpoint(), Device::Cpu)?;
+            vs.copy(&saved)
+                .with_context(|| format!("{}: its weights", options.checkpoint().display()))?;
+            let moments = Tensor::load_multi_from_stream(std::io::Cursor::new(body))
+                .with_context(|| format!("{}: the optimiser's moments", path.display()))?;
+            adam.load_state(&moments, state.step as i64)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            step = state.step;
+        }
+        let mut order: Vec<usize> = (0..options.houses).collect();
+        Rng::new(seed_for(options.seed, "zclip/houses")).shuffle(&mut order);
+        let pool = pool_at(&order, step)
+            .into_iter()
+            .map(house)
+            .collect::<Result<_>>()?;
+        let csv_path = options.csv();
+        let csv = std::fs::OpenOptions::new()
+            .create(true)
+            .append(options.resume)
+            .write(true)
+            .truncate(!options.resume)
+            .open(&csv_path)
+            .with_context(|| format!("writing {}", csv_path.display()))?;
+        let mut csv = std::io::BufWriter::new(csv);
+        if !options.resume {
+            writeln!(csv, "{}", CURVE_COLUMNS.join(","))?;
+        }
+        let next_house = POOL.min(order.len()) + step as usize;
+        debug_assert_eq!(pool_at(&order, step).len(), POOL.min(order.len()));
+        Ok(Self {
+            options,
+            step,
+            loss: f64::NAN,
+            vs,
+            model,
+            adam,
+            order,
+            pool,
+            next_house,
+            csv,
+        })
+    }
+
+    /// Whether the run has taken all its steps.
+    pub fn done(&self) -> bool {
+        self.step >= self.options.steps
+    }
+
+    /// The current temperature (1 / the logit scale).
+    pub fn temperature(&self) -> f64 {
+        1.0 / self.model.logit_scale().double_value(&[])
+    }
+
+    /// A batch of views, each with its caption; the views of step `step` are the same in every
+    /// run with the same seed and pool.
+    fn batch(&mut self) -> Vec<(LabelledView, captions::Caption)> {
+        let mut rng = Rng::new(seed_for(
+            self.options.seed,
+            &format!("zclip/step/{}", self.step),
+        ));
+        let mut out = Vec::with_capacity(self.options.batch);
+        let mut misses = 0;
+        while out.len() < self.options.batch && misses < 10 * self.options.batch {
+            let h = rng.below(self.pool.len());
+            match self.pool[h].draw(&mut rng) {
+                Some(v) => match captions::draw(&v.shown, &mut rng) {
+                    Some(c) => out.push((v, c)),
+                    None => misses += 1,
+                },
+                None => misses += 1,
+            }
+        }
+        out
+    }
+
+    /// One optimiser step; returns its loss, and the evaluation when the step ends with one.
+    pub fn step(&mut self) -> Result<(f64, Option<Evaluation>)> {
+        let batch = self.batch();
+        if batch.len() < 2 {
+            bail!("no views with anything to name in the house pool");
+        }
+        let frames: Vec<&zson_sim::render::Frame> = batch.iter().map(|(v, _)| &v.frame).collect();
+        let texts: Vec<&str> = batch.iter().map(|(_, c)| c.text.as_str()).collect();
+        // A caption is true of every view that shows its subject.
+        let n = batch.len();
+        let mut positive = vec![0f32; n * n];
+        for (i, (v, _)) in batch.iter().enumerate() {
+            let objects = named_objects(&v.shown);
+            let room = named_room(&v.shown);
+            for (j, (_, c)) in batch.iter().enumerate() {
+                let true_of = match c.subject {
+                    Meaning::Object(cat) => objects.iter().any(|&(o, _)| o == cat),
+                    Meaning::Room(r) => room == Some(r),
+                };
+                if true_of || i == j {
+                    positive[i * n + j] = 1.0;
+                }
+            }
+        }
+        let positive = Tensor::from_slice(&positive).view([n as i64, n as i64]);
+        let images = self.model.encode_images(&self.model.images(&frames));
+        let text = self.model.encode_texts(&texts);
+        let loss = contrastive_loss(&images, &text, &positive, &self.model.logit_scale());
+        self.adam.zero_grad();
+        loss.backward();
+        self.adam.step();
+        self.loss = loss.double_value(&[]);
+        self.step += 1;
+        // Replace one house of the pool (`pool_at` says which).
+        let slot = (self.step as usize) % self.pool.len();
+        let next = self.order[self.next_house % self.order.len()];
+        self.pool[slot] = house(next)?;
+        self.next_house += 1;
+        let evaluation = if self.step.is_multiple_of(self.options.eval_every) || self.done() {
+            Some(self.checkpoint_and_evaluate()?)
+        } else {
+            None
+        };
+        self.log(evaluation.as_ref())?;
+        Ok((self.loss, evaluation))
+    }
+
+    fn log(&mut self, e: Option<&Evaluation>) -> Result<()> {
+        let cell = |v: Option<f32>| v.map_or(String::new(), |v| format!("{v:.4}"));
+        let a = e.map(|e| &e.alignment);
+        writeln!(
+            self.csv,
+            "{},{:.5},{:.5},{},{},{},{},{}",
+            self.step,
+            self.loss,
+            self.temperature(),
+            cell(a.map(|a| a.text_to_image_top1)),
+            cell(a.map(|a| a.text_to_image_top5)),
+            cell(a.map(|a| a.image_to_text_top1)),
+            cell(a.map(|a| a.image_to_text_top5)),
+            cell(a.map(|a| a.modality_gap)),
+        )?;
+        if e.is_some() {
+            self.csv.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the checkpoint and the optimiser's state, then evaluates the checkpoint as a goal
+    /// encoder on the val houses.
+    pub fn checkpoint_and_evaluate(&mut self) -> Result<Evaluation> {
+        let header = ZclipHeader {
+            config: self.options.config,
+            steps: self.step,
+            trained_by: format!(
+                "zson-train-clip --steps {} --batch {} --lr {} --houses {} --seed {}",
+                self.options.steps,
+                self.options.batch,
+                self.options.lr,
+                self.options.houses,
+                self.options.seed
+            ),
+        };
+        encoder::save(&self.options.checkpoint(), &header, &self.vs)?;
+        let state = TrainerState {
+            options: self.options.clone(),
+            step: self.step,
+        };
+        let mut bytes = framed::header(TRAINER_MAGIC, TRAINER_FORMAT, &serde_json::to_vec(&state)?);
+        Tensor::save_multi_to_stream(&self.adam.state(), &mut bytes)?;
+        let path = self.options.trainer();
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+        let enc = ZclipEncoder::load(&self.options.checkpoint())?;
+        let (texts, images) = crate::diagnostics::alignment_set(
+            &enc,
+            &AgentConfig::A,
+            Split::Val,
+            self.options.eval_houses,
+            &Category::ALL,
+        )?;
+        Ok(Evaluation {
+            step: self.step,
+            alignment: alignment(&texts, &images)?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `pool_at` is the pool the step-by-step replacement leaves, at every step.
+    #[test]
+    fn the_pool_after_any_step_is_the_one_stepping_leaves() {
+        for len in [3usize, 16, 40] {
+            let order: Vec<usize> = (100..100 + len).collect();
+            let n = POOL.min(len);
+            let mut pool: Vec<usize> = order[..n].to_vec();
+            for step in 1..=60u64 {
+                // Step s puts order[n + s - 1] in slot s mod n.
+                pool[step as usize % n] = order[(n + step as usize - 1) % len];
+                assert_eq!(pool_at(&order, step), pool, "len {len} step {step}");
+            }
+            assert_eq!(pool_at(&order, 0), order[..n].to_vec());
+        }
+    }
+}
