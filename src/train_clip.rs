@@ -29,6 +29,21 @@ use zson_sim::rng::{Rng, seed_for};
 /// Houses loaded at once.
 pub const POOL: usize = 16;
 
+/// Steps of linear learning-rate warm-up (CLIP warms up, then decays by a cosine).
+pub const WARMUP: u64 = 100;
+
+/// The learning rate of step `step` (0-based) of a `steps`-step run peaking at `peak`: a linear
+/// warm-up over [`WARMUP`] steps, then a cosine from `peak` down to 0 at `steps` (CLIP's schedule).
+/// A resumed run with more `--steps` continues on the longer run's curve.
+pub fn learning_rate(peak: f64, step: u64, steps: u64) -> f64 {
+    if step < WARMUP {
+        return peak * (step + 1) as f64 / WARMUP as f64;
+    }
+    let span = steps.saturating_sub(WARMUP).max(1) as f64;
+    let t = ((step - WARMUP) as f64 / span).min(1.0);
+    peak * 0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+}
+
 /// The columns of `curves.csv`.
 pub const CURVE_COLUMNS: [&str; 8] = [
     "step",
@@ -50,7 +65,7 @@ pub struct TrainClipOptions {
     pub steps: u64,
     /// Views a step.
     pub batch: usize,
-    /// Adam's learning rate.
+    /// Adam's peak learning rate (after the warm-up; cosine decay to 0 at `steps`).
     pub lr: f64,
     /// Train-split houses drawn from.
     pub houses: usize,
@@ -331,6 +346,7 @@ impl TrainClip {
         let loss = contrastive_loss(&images, &text, &positive, &self.model.logit_scale());
         self.adam.zero_grad();
         loss.backward();
+        self.adam.config.lr = learning_rate(self.options.lr, self.step, self.options.steps);
         self.adam.step();
         self.loss = loss.double_value(&[]);
         self.step += 1;
@@ -363,9 +379,8 @@ impl TrainClip {
             cell(a.map(|a| a.image_to_text_top5)),
             cell(a.map(|a| a.modality_gap)),
         )?;
-        if e.is_some() {
-            self.csv.flush()?;
-        }
+        // A line a step: a run's curves can be read while it goes, and a killed run keeps them.
+        self.csv.flush()?;
         Ok(())
     }
 
@@ -375,9 +390,11 @@ impl TrainClip {
         let header = ZclipHeader {
             config: self.options.config,
             steps: self.step,
+            // The command that gives these weights: a run stopped here (its evaluations and
+            // checkpoints change nothing of the training).
             trained_by: format!(
                 "zson-train-clip --steps {} --batch {} --lr {} --houses {} --seed {}",
-                self.options.steps,
+                self.step,
                 self.options.batch,
                 self.options.lr,
                 self.options.houses,
@@ -413,6 +430,17 @@ impl TrainClip {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_learning_rate_warms_up_then_decays_by_a_cosine_to_zero() {
+        let lr = |s| learning_rate(1e-3, s, 1100);
+        assert!((lr(0) - 1e-5).abs() < 1e-12);
+        assert!((lr(99) - 1e-3).abs() < 1e-12);
+        assert!((lr(100) - 1e-3).abs() < 1e-12);
+        assert!((lr(600) - 0.5e-3).abs() < 1e-9, "{}", lr(600));
+        assert!(lr(1099) < 1e-8 && lr(1099) >= 0.0);
+        assert!((1..1100).all(|s| s <= 100 || lr(s) <= lr(s - 1)));
+    }
 
     /// `pool_at` is the pool the step-by-step replacement leaves, at every step.
     #[test]

@@ -54,7 +54,7 @@ fn a_short_run_trains_evaluates_and_resumes_to_the_same_weights() {
     }
     let (header, _, _) = load(&a.join("zclip.ckpt"), tch::Device::Cpu).unwrap();
     assert_eq!(header.steps, 4);
-    assert!(header.trained_by.starts_with("zson-train-clip --steps 4"));
+    assert!(header.trained_by.starts_with("zson-train-clip --steps 4 "));
     let enc = ZclipEncoder::load(&a.join("zclip.ckpt")).unwrap();
     assert_eq!(enc.dim(), 1024);
 

@@ -73,7 +73,7 @@ enum Command {
         /// .mcap recordings for the per-episode part (optional).
         #[arg(value_name = "FILE.mcap")]
         files: Vec<PathBuf>,
-        /// Goal encoder: concept or clip:PATH.
+        /// Goal encoder: concept, zclip, clip:PATH or zclip:PATH.
         #[arg(long, default_value = "concept")]
         goal_encoder: String,
         /// Validation houses to take object views from (of 20).

@@ -118,8 +118,9 @@ struct Args {
     depth: bool,
 
     /// Goal encoder whose goal embedding and goal–view similarity are recorded: concept (zson's
-    /// CLIP stand-in, needs no weights), clip:PATH (a TorchScript CLIP archive such as OpenAI's
-    /// RN50.pt) or none.
+    /// CLIP stand-in, needs no weights, privileged: built from semantic labels), clip:PATH (a
+    /// TorchScript CLIP archive such as OpenAI's RN50.pt), zclip (the shipped zson-train-clip
+    /// checkpoint, from RGB alone), zclip:PATH (another such checkpoint) or none.
     #[arg(long, default_value = eval::DEFAULT_GOAL_ENCODER)]
     goal_encoder: String,
 

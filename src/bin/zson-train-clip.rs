@@ -29,7 +29,8 @@ struct Args {
     #[arg(long, default_value_t = 128)]
     batch: usize,
 
-    /// Adam's learning rate.
+    /// Adam's peak learning rate: a linear warm-up over the first 100 steps, then a cosine
+    /// decay to 0 at --steps (CLIP's schedule).
     #[arg(long, default_value_t = 5e-4)]
     lr: f64,
 
@@ -87,6 +88,7 @@ fn run(a: &Args) -> Result<()> {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_position(t.step);
+    let start = std::time::Instant::now();
     let mut last_eval = String::from("not yet evaluated");
     while !t.done() {
         let (loss, evaluation) = t.step()?;
@@ -102,8 +104,9 @@ fn run(a: &Args) -> Result<()> {
             // Without a terminal (nohup, CI logs) the bar is hidden: a line an evaluation.
             if bar.is_hidden() {
                 eprintln!(
-                    "zson-train-clip: step {}: loss {loss:.3}; {last_eval}",
-                    t.step
+                    "zson-train-clip: step {} after {:.1} min: loss {loss:.3}; {last_eval}",
+                    t.step,
+                    start.elapsed().as_secs_f64() / 60.0
                 );
             }
         }
@@ -115,8 +118,9 @@ fn run(a: &Args) -> Result<()> {
     }
     bar.finish();
     println!(
-        "\ntrained {} steps; checkpoint {} (--goal-encoder zclip:{}), curves {}; {last_eval}",
+        "\ntrained {} steps in {:.1} min; checkpoint {} (--goal-encoder zclip:{}), curves {}; {last_eval}",
         t.step,
+        start.elapsed().as_secs_f64() / 60.0,
         t.options.checkpoint().display(),
         t.options.checkpoint().display(),
         t.options.csv().display()

@@ -53,7 +53,9 @@ struct Args {
     #[arg(long, default_value_t = 64)]
     image_size: i64,
 
-    /// Goal encoder: concept (zson's CLIP stand-in) or clip:PATH (a TorchScript CLIP archive).
+    /// Goal encoder: concept (zson's CLIP stand-in, privileged: built from semantic labels),
+    /// clip:PATH (a TorchScript CLIP archive), zclip (the shipped zson-train-clip checkpoint) or
+    /// zclip:PATH (another).
     #[arg(long, default_value = "concept")]
     goal_encoder: String,
 

@@ -11,12 +11,23 @@ use crate::encoder::GoalEncoder;
 use crate::frontier::{FrontierParams, FrontierPolicy};
 use crate::policy::{OraclePolicy, Policy, RandomPolicy};
 use crate::semnav::{self, SemNavError, SemNavPolicy};
+use crate::zclip::encoder::{ZclipEncoder, ZclipError};
 
 /// The agents `--agent` accepts.
 pub const AGENTS: [&str; 4] = ["random", "oracle", "frontier", semnav::NAME];
 
 /// The goal encoders `--goal-encoder` accepts, for messages.
-pub const ENCODERS: &str = "concept or clip:PATH";
+pub const ENCODERS: &str = "concept, zclip, clip:PATH or zclip:PATH";
+
+/// The zclip checkpoint shipped in the repository (`--goal-encoder zclip`; the README's
+/// "Training" gives the command that trained it).
+pub fn shipped_zclip() -> std::path::PathBuf {
+    // The repository root, two folders above this crate's.
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../checkpoints/zclip.ckpt")
+        .components()
+        .collect()
+}
 
 /// An agent or encoder that could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -39,21 +50,34 @@ pub enum RegistryError {
     /// A SemanticNav checkpoint could not be used.
     #[error(transparent)]
     SemNav(#[from] SemNavError),
+    /// A zclip checkpoint could not be used.
+    #[error(transparent)]
+    Zclip(#[from] ZclipError),
 }
 
-/// The goal encoder `name` names: `concept` (default parameters) or `clip:PATH` (a TorchScript
-/// CLIP archive, on the GPU when there is one).
+/// The goal encoder `name` names: `concept` (default parameters), `zclip` (the shipped
+/// checkpoint, [`shipped_zclip`]), `clip:PATH` (a TorchScript CLIP archive, on the GPU when there
+/// is one) or `zclip:PATH` (a checkpoint of `zson-train-clip`).
 pub fn encoder(name: &str) -> Result<Box<dyn GoalEncoder>, RegistryError> {
-    match name {
-        "concept" => Ok(Box::new(ConceptEncoder::new(ConceptParams::default()))),
-        _ => match name.strip_prefix("clip:") {
-            Some(path) if !path.is_empty() => Ok(Box::new(ClipEncoder::load(
-                Path::new(path),
-                tch::Device::cuda_if_available(),
-            )?)),
-            _ => Err(RegistryError::UnknownEncoder(name.to_string())),
-        },
+    if name == "concept" {
+        return Ok(Box::new(ConceptEncoder::new(ConceptParams::default())));
     }
+    if name == "zclip" {
+        return Ok(Box::new(ZclipEncoder::load_named(
+            &shipped_zclip(),
+            "zclip",
+        )?));
+    }
+    if let Some(path) = name.strip_prefix("clip:").filter(|p| !p.is_empty()) {
+        return Ok(Box::new(ClipEncoder::load(
+            Path::new(path),
+            tch::Device::cuda_if_available(),
+        )?));
+    }
+    if let Some(path) = name.strip_prefix("zclip:").filter(|p| !p.is_empty()) {
+        return Ok(Box::new(ZclipEncoder::load(Path::new(path))?));
+    }
+    Err(RegistryError::UnknownEncoder(name.to_string()))
 }
 
 /// What building an agent may need besides its name.
@@ -147,6 +171,44 @@ mod tests {
         let e = agent("semnav", parts()).err().unwrap().to_string();
         assert_eq!(e, "semnav needs a checkpoint");
         let e = encoder("clip:").err().unwrap().to_string();
-        assert!(e.contains("concept or clip:PATH"), "{e}");
+        assert!(e.contains("concept, zclip, clip:PATH or zclip:PATH"), "{e}");
+        assert!(privileged_inputs("frontier", "zclip:z.ckpt").is_empty());
+    }
+
+    #[test]
+    fn zclip_builds_from_a_checkpoint_and_a_missing_one_is_named() {
+        use crate::zclip::encoder::{ZclipHeader, save};
+        use crate::zclip::model::{Zclip, ZclipConfig};
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("z.ckpt");
+        let config = ZclipConfig {
+            image_size: 32,
+            width: 8,
+            buckets: 256,
+            token_dim: 16,
+            dim: 32,
+        };
+        let vs = tch::nn::VarStore::new(tch::Device::Cpu);
+        let _ = Zclip::new(&vs.root(), config);
+        let header = ZclipHeader {
+            config,
+            steps: 0,
+            trained_by: "a test".into(),
+        };
+        save(&path, &header, &vs).unwrap();
+        let e = encoder(&format!("zclip:{}", path.display())).unwrap();
+        assert_eq!(e.dim(), 32);
+        assert_eq!(e.name(), format!("zclip:{}", path.display()));
+        let missing = dir.path().join("none.ckpt");
+        let err = encoder(&format!("zclip:{}", missing.display()))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("none.ckpt"), "{err}");
+        assert!(encoder("zclip:").is_err());
+        // The shipped checkpoint, by its short name.
+        let shipped = encoder("zclip").unwrap();
+        assert_eq!((shipped.name().as_str(), shipped.dim()), ("zclip", 1024));
+        assert!(privileged_inputs("semnav", "zclip").is_empty());
     }
 }

@@ -97,6 +97,8 @@ pub fn load(path: &Path, device: Device) -> Result<(ZclipHeader, nn::VarStore, Z
 /// A zclip checkpoint as a goal encoder.
 pub struct ZclipEncoder {
     path: PathBuf,
+    /// The name `--goal-encoder` knows it by.
+    name: String,
     dim: usize,
     // tch's modules are `Send` but not `Sync`; workers take turns.
     model: std::sync::Mutex<Zclip>,
@@ -113,11 +115,18 @@ impl std::fmt::Debug for ZclipEncoder {
 }
 
 impl ZclipEncoder {
-    /// Loads the checkpoint at `path` (on the CPU: goal embeddings are a few a step).
+    /// Loads the checkpoint at `path` (on the CPU: goal embeddings are a few a step), named
+    /// `zclip:PATH`.
     pub fn load(path: &Path) -> Result<Self, ZclipError> {
+        Self::load_named(path, &format!("zclip:{}", path.display()))
+    }
+
+    /// Loads the checkpoint at `path` under the name `name` (the shipped one is `zclip`).
+    pub fn load_named(path: &Path, name: &str) -> Result<Self, ZclipError> {
         let (header, vs, model) = load(path, Device::Cpu)?;
         Ok(Self {
             path: path.to_path_buf(),
+            name: name.to_string(),
             dim: header.config.dim as usize,
             model: std::sync::Mutex::new(model),
             _vs: vs,
@@ -141,7 +150,7 @@ impl ZclipEncoder {
 
 impl GoalEncoder for ZclipEncoder {
     fn name(&self) -> String {
-        format!("zclip:{}", self.path.display())
+        self.name.clone()
     }
 
     fn dim(&self) -> usize {
