@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use instant_clip_tokenizer::{Token, Tokenizer};
 use tch::{CModule, Device, Kind, Tensor};
 
-use crate::encoder::{EncoderError, GoalEncoder, View, normalize};
+use crate::encoder::{EncoderError, GoalEncoder, View, normalize, require_rgb};
 
 /// CLIP's input side.
 pub const INPUT_SIZE: i64 = 224;
@@ -211,12 +211,7 @@ impl GoalEncoder for ClipEncoder {
 
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {
         let f = view.frame;
-        if f.rgb.len() != f.width * f.height * 3 || f.rgb.is_empty() {
-            return Err(EncoderError::MissingOutput {
-                encoder: "clip",
-                what: "RGB pixels",
-            });
-        }
+        require_rgb(f, "clip")?;
         let x = self.preprocess(f.width, f.height, &f.rgb);
         let out = self
             .run_image(&x)

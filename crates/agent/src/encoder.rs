@@ -45,6 +45,17 @@ pub trait GoalEncoder: Send + Sync {
     fn embed_text(&self, text: &str) -> Result<Vec<f32>, EncoderError>;
 }
 
+/// An error unless `frame` has its RGB pixels (the encoders that see RGB alone need them).
+pub fn require_rgb(frame: &Frame, encoder: &'static str) -> Result<(), EncoderError> {
+    if frame.rgb.is_empty() || frame.rgb.len() != frame.width * frame.height * 3 {
+        return Err(EncoderError::MissingOutput {
+            encoder,
+            what: "RGB pixels",
+        });
+    }
+    Ok(())
+}
+
 /// The view an image goal is given by: from the goal pose, with every output (RGB for CLIP and
 /// the recordings, semantic pixels for `concept`).
 pub fn goal_view(geo: &SceneGeometry, cam: &CameraSpec, position: [f32; 2], heading: f32) -> Frame {

@@ -59,6 +59,24 @@ pub fn header(magic: &[u8; 8], format: u32, json: &[u8]) -> Vec<u8> {
     out
 }
 
+/// Writes a file of `magic`, `format`, the JSON header `json` and `body` to `path`, through a
+/// temporary file beside it renamed into place, so no reader sees a half-written file.
+pub fn write_file(
+    path: &std::path::Path,
+    magic: &[u8; 8],
+    format: u32,
+    json: &[u8],
+    body: &[u8],
+) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(&header(magic, format, json))?;
+    f.write_all(body)?;
+    f.flush()?;
+    std::fs::rename(&tmp, path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,7 +11,7 @@
 //! give the same bytes. Loading rebuilds the network from the file's configuration and refuses one
 //! whose goal dimension differs from the goal encoder's.
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -250,7 +250,8 @@ const BASE_PLANES: i64 = 32;
 /// GroupNorm groups (Habitat's: base planes / 2).
 const GROUPS: i64 = BASE_PLANES / 2;
 
-fn conv(p: nn::Path, i: i64, o: i64, k: i64, stride: i64) -> nn::Conv2D {
+/// A `k`×`k` convolution without bias, padded to keep the side at stride 1.
+pub(crate) fn conv(p: nn::Path, i: i64, o: i64, k: i64, stride: i64) -> nn::Conv2D {
     let cfg = nn::ConvConfig {
         stride,
         padding: k / 2,
@@ -548,13 +549,7 @@ pub fn save_checkpoint(
     named.sort_by(|a, b| a.0.cmp(&b.0));
     let mut weights = Vec::new();
     Tensor::save_multi_to_stream(&named, &mut weights)?;
-    let tmp = path.with_extension("tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(&crate::framed::header(MAGIC, FORMAT, &json))
-        .and_then(|()| f.write_all(&weights))
-        .and_then(|()| f.flush())
-        .map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    crate::framed::write_file(path, MAGIC, FORMAT, &json, &weights).map_err(io)
 }
 
 /// Reads a checkpoint: its configuration and a var store with the network's weights.

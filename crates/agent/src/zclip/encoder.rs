@@ -2,12 +2,11 @@
 //! embedded from their RGB pixels alone, texts from their words, so its embeddings carry no
 //! privileged input.
 
-use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use tch::{Device, Kind, Tensor, nn};
 
-use crate::encoder::{EncoderError, GoalEncoder, View};
+use crate::encoder::{EncoderError, GoalEncoder, View, require_rgb};
 use crate::zclip::model::{Zclip, ZclipConfig};
 
 const MAGIC: &[u8; 8] = b"ZSONCLIP";
@@ -61,13 +60,7 @@ pub fn save(path: &Path, header: &ZclipHeader, vs: &nn::VarStore) -> Result<(), 
     named.sort_by(|a, b| a.0.cmp(&b.0));
     let mut weights = Vec::new();
     Tensor::save_multi_to_stream(&named, &mut weights).map_err(|e| format(e.to_string()))?;
-    let tmp = path.with_extension("tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(&crate::framed::header(MAGIC, FORMAT, &json))
-        .and_then(|()| f.write_all(&weights))
-        .and_then(|()| f.flush())
-        .map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    crate::framed::write_file(path, MAGIC, FORMAT, &json, &weights).map_err(io)
 }
 
 /// Reads a checkpoint into a model on `device`.
@@ -76,13 +69,10 @@ pub fn load(path: &Path, device: Device) -> Result<(ZclipHeader, nn::VarStore, Z
         path: path.to_path_buf(),
         what,
     };
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_to_end(&mut bytes))
-        .map_err(|source| ZclipError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    let bytes = std::fs::read(path).map_err(|source| ZclipError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let (json, weights) =
         crate::framed::split(&bytes, MAGIC, FORMAT).map_err(|e| bad(e.to_string()))?;
     let header: ZclipHeader =
@@ -159,12 +149,7 @@ impl GoalEncoder for ZclipEncoder {
 
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {
         let f = view.frame;
-        if f.rgb.len() != f.width * f.height * 3 || f.rgb.is_empty() {
-            return Err(EncoderError::MissingOutput {
-                encoder: "zclip",
-                what: "RGB pixels",
-            });
-        }
+        require_rgb(f, "zclip")?;
         self.with_model(|m| Self::to_vec(&m.encode_images(&m.images(&[f]))))
     }
 

@@ -12,7 +12,7 @@ use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 use zson_sim::render::Frame;
 
-use crate::semnav::frames_tensor;
+use crate::semnav::{conv, frames_tensor};
 
 /// zclip's sizes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -66,16 +66,6 @@ impl std::fmt::Debug for Zclip {
 /// CLIP's per-channel mean and standard deviation, as zclip normalises its input too.
 const MEAN: [f64; 3] = crate::clip::MEAN;
 const STD: [f64; 3] = crate::clip::STD;
-
-fn conv(p: nn::Path, i: i64, o: i64, k: i64, stride: i64) -> nn::Conv2D {
-    let cfg = nn::ConvConfig {
-        stride,
-        padding: k / 2,
-        bias: false,
-        ..Default::default()
-    };
-    nn::conv2d(p, i, o, k, cfg)
-}
 
 fn gn(p: nn::Path, c: i64) -> nn::GroupNorm {
     nn::group_norm(p, 8, c, Default::default())
