@@ -137,7 +137,6 @@ pub struct TrainClip {
     adam: Adam,
     order: Vec<usize>,
     pool: Vec<HouseViews>,
-    next_house: usize,
     csv: std::io::BufWriter<std::fs::File>,
 }
 
@@ -182,17 +181,19 @@ fn changed_options(then: &TrainClipOptions, now: &TrainClipOptions) -> Result<Ve
 fn pool_at(order: &[usize], step: u64) -> Vec<usize> {
     let n = POOL.min(order.len());
     let mut pool: Vec<usize> = order[..n].to_vec();
+    // The last n steps refill every slot once; earlier ones were overwritten.
     let step = step as usize;
-    for (k, slot) in pool.iter_mut().enumerate() {
-        // The last step s in 1..=step with s mod n == k, if any.
-        if let Some(d) = step.checked_sub(k) {
-            let last = step - d % n;
-            if last >= 1 {
-                *slot = order[(n + last - 1) % order.len()];
-            }
-        }
+    for s in step.saturating_sub(n - 1).max(1)..=step {
+        let (slot, house) = replacement(order, s);
+        pool[slot] = house;
     }
     pool
+}
+
+/// The pool slot step `s` (from 1) refills, and the house it puts there.
+fn replacement(order: &[usize], s: usize) -> (usize, usize) {
+    let n = POOL.min(order.len());
+    (s % n, order[(n + s - 1) % order.len()])
 }
 
 impl TrainClip {
@@ -268,8 +269,6 @@ impl TrainClip {
         if !options.resume {
             writeln!(csv, "{}", CURVE_COLUMNS.join(","))?;
         }
-        let next_house = POOL.min(order.len()) + step as usize;
-        debug_assert_eq!(pool_at(&order, step).len(), POOL.min(order.len()));
         Ok(Self {
             options,
             step,
@@ -279,7 +278,6 @@ impl TrainClip {
             adam,
             order,
             pool,
-            next_house,
             csv,
         })
     }
@@ -350,11 +348,9 @@ impl TrainClip {
         self.adam.step();
         self.loss = loss.double_value(&[]);
         self.step += 1;
-        // Replace one house of the pool (`pool_at` says which).
-        let slot = (self.step as usize) % self.pool.len();
-        let next = self.order[self.next_house % self.order.len()];
+        // Replace one house of the pool, as `pool_at` says.
+        let (slot, next) = replacement(&self.order, self.step as usize);
         self.pool[slot] = house(next)?;
-        self.next_house += 1;
         let evaluation = if self.step.is_multiple_of(self.options.eval_every) || self.done() {
             Some(self.checkpoint_and_evaluate()?)
         } else {
@@ -406,12 +402,12 @@ impl TrainClip {
             options: self.options.clone(),
             step: self.step,
         };
-        let mut bytes = framed::header(TRAINER_MAGIC, TRAINER_FORMAT, &serde_json::to_vec(&state)?);
-        Tensor::save_multi_to_stream(&self.adam.state(), &mut bytes)?;
+        let mut moments = Vec::new();
+        Tensor::save_multi_to_stream(&self.adam.state(), &mut moments)?;
         let path = self.options.trainer();
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+        let json = serde_json::to_vec(&state)?;
+        framed::write_file(&path, TRAINER_MAGIC, TRAINER_FORMAT, &json, &moments)
+            .with_context(|| format!("writing {}", path.display()))?;
         let enc = ZclipEncoder::load(&self.options.checkpoint())?;
         let (texts, images) = crate::diagnostics::alignment_set(
             &enc,

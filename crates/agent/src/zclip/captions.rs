@@ -70,6 +70,11 @@ pub fn named_room(shown: &Shown) -> Option<RoomType> {
         .map(|&(r, _)| r)
 }
 
+/// Whether `shown` has anything its captions name (an object or the room).
+pub fn nameable(shown: &Shown) -> bool {
+    !named_objects(shown).is_empty() || named_room(shown).is_some()
+}
+
 fn fill(template: &str, phrase: &str) -> String {
     template.replace("{}", phrase)
 }
@@ -234,6 +239,9 @@ mod tests {
                 .all(|c| c.subject == Meaning::Room(RoomType::Kitchen))
         );
         assert!(captions(&shown(&[], &[(RoomType::Kitchen, 0.1)])).is_empty());
+        assert!(nameable(&s));
+        assert!(!nameable(&shown(&[], &[(RoomType::Kitchen, 0.1)])));
+        assert!(!nameable(&shown(&[(Category::Bed, 0.01)], &[])));
         let mut rng = Rng::new(3);
         assert!(draw(&shown(&[(Category::Bed, 0.01)], &[]), &mut rng).is_none());
     }

@@ -168,7 +168,7 @@ impl HouseViews {
             let p = self.nav.cell_center(cell);
             let heading = rng.range(-std::f32::consts::PI, std::f32::consts::PI);
             let v = self.render(p, heading, None);
-            if !captions::captions(&v.shown).is_empty() {
+            if captions::nameable(&v.shown) {
                 return Some(v);
             }
         }
