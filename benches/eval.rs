@@ -34,6 +34,9 @@ fn options(dir: &std::path::Path, agent: &str, record: bool, threads: usize) -> 
         record: record.then(|| dir.join("bench.rrd")),
         mcap: record.then(|| dir.join("bench.mcap")),
         out: record.then(|| dir.to_path_buf()),
+        // The figures measure the simulator and the sinks, as they did before zclip became the
+        // default: concept's similarity costs next to nothing, zclip's a network pass a step.
+        goal_encoder: Some("concept".into()),
         ..EvalOptions::new(TaskKind::ImageNav, AgentConfig::A, 40)
     }
 }
@@ -106,6 +109,8 @@ fn main_job(c: &mut Criterion) {
         record: record.then(|| dir.path().join("main.rrd")),
         mcap: record.then(|| dir.path().join("main.mcap")),
         out: record.then(|| dir.path().to_path_buf()),
+        // As in `options`: the simulator and the sinks, not the goal encoder.
+        goal_encoder: Some("concept".into()),
         ..EvalOptions::new(TaskKind::ObjectNav, AgentConfig::B, 200)
     };
     let plan = eval::plan(&job(false)).expect("the plan");

@@ -17,7 +17,8 @@ Prints JSON:
    "reward_terms",                          # the Scalars batch at reward_terms, a list a step
    "actions",                               # TextLog:text at actions
    "reward_term_names",                     # SeriesLines:names at reward_terms (static)
-   "goal_image_sha256"}                     # EncodedImage:blob at episode/goal_image (static)
+   "goal_image_sha256",                     # EncodedImage:blob at episode/goal_image (static)
+   "info"}                                  # the JSON of the episode/info document (static)
 Arrays are aligned with "steps"; a step where an entity has no row gives null.
 
 Works with rerun-sdk 0.36 (no `rerun.dataframe` any more). Uses `rerun.experimental.RrdReader`
@@ -43,6 +44,7 @@ TERMS = ("/reward_terms", "Scalars:scalars")
 TERM_NAMES = ("/reward_terms", "SeriesLines:names")
 ACTIONS = ("/actions", "TextLog:text")
 GOAL_IMAGE = ("/episode/goal_image", "EncodedImage:blob")
+INFO = ("/episode/info", "TextDocument:text")
 PROBS = ("/policy/action_probs", "BarChart:values")
 # Series step fields are logged at /metrics/<field name>; they are found, not listed.
 SERIES_ROOT = "/metrics/"
@@ -166,8 +168,18 @@ def episode(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> dict[str, Any]:
         "actions": first(ACTIONS),
         "reward_term_names": static_cell(reader, entry, *TERM_NAMES),
         "goal_image_sha256": goal_image,
+        "info": _info(reader, entry),
         "timelines": timelines(reader, entry),
     }
+
+
+def _info(reader: rrx.RrdReader, entry: rrx.StoreEntry) -> Any:
+    """The episode's start as episode/info holds it: the JSON inside its Markdown code fence."""
+    cell = static_cell(reader, entry, *INFO)
+    if not cell:
+        return None
+    text = cell[0].strip()
+    return json.loads(text.removeprefix("```json").removesuffix("```"))
 
 
 def main(argv: list[str]) -> int:

@@ -259,6 +259,15 @@ impl Trainer {
         let enc: Arc<dyn GoalEncoder> = Arc::from(
             registry::encoder(&enc_name).with_context(|| format!("--goal-encoder {enc_name}"))?,
         );
+        if !options.network.goal_encoder_fingerprint.is_empty()
+            && enc.fingerprint() != options.network.goal_encoder_fingerprint
+        {
+            bail!(
+                "--goal-encoder {enc_name}: its weights ({}) are not the ones this run was started with ({})",
+                enc.fingerprint(),
+                options.network.goal_encoder_fingerprint
+            );
+        }
         if enc.dim() as i64 != options.network.goal_dim {
             bail!(
                 "--goal-encoder {enc_name} gives {}-d embeddings, the network takes {}",

@@ -4,19 +4,9 @@
 use std::process::Command;
 
 use zson_record::table::read_table;
-use zson_record::tools::PythonEnv;
 
-/// Every recording of a `.rrd` as rerun's Python SDK reads it (scripts/read_rrd.py --all).
-fn read_rrd_all(rrd: &std::path::Path) -> serde_json::Value {
-    let env = PythonEnv::locate();
-    let mut cmd = env.python().expect("the project's Python");
-    cmd.arg(concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/read_rrd.py"))
-        .arg(rrd)
-        .arg("--all");
-    let (ok, out, err) = PythonEnv::run(cmd, "python").expect("python runs");
-    assert!(ok, "read_rrd.py failed:\n{err}");
-    serde_json::from_str(&out).unwrap_or_else(|e| panic!("read_rrd.py: {e}: {out}"))
-}
+mod common;
+use common::read_rrd_all;
 
 fn eval(out: &std::path::Path, extra: &[&str]) {
     let o = Command::new(env!("CARGO_BIN_EXE_zson-eval"))
@@ -34,14 +24,23 @@ fn eval(out: &std::path::Path, extra: &[&str]) {
 #[test]
 fn frontier_finds_object_goals_and_is_deterministic() {
     let dir = tempfile::tempdir().unwrap();
-    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let (a, b, c) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("c"),
+    );
+    // With zclip (the default: RGB alone) and with the privileged concept encoder.
     eval(&a, &["--threads", "1"]);
     eval(&b, &["--threads", "2"]);
-    let rows = read_table(&a.join("episodes.parquet")).unwrap();
-    assert_eq!(rows.len(), 8);
-    let sr = rows.iter().map(|r| r.outcome.success).sum::<f32>() / 8.0;
-    // The random agent succeeds about never; the explorer finds some goals.
-    assert!(sr >= 0.25, "frontier SR {sr}");
+    eval(&c, &["--threads", "1", "--goal-encoder", "concept"]);
+    for (run, privileged) in [(&a, false), (&c, true)] {
+        let rows = read_table(&run.join("episodes.parquet")).unwrap();
+        assert_eq!(rows.len(), 8);
+        assert!(rows.iter().all(|r| r.privileged == Some(privileged)));
+        let sr = rows.iter().map(|r| r.outcome.success).sum::<f32>() / 8.0;
+        // The random agent succeeds about never; the explorer finds some goals.
+        assert!(sr >= 0.25, "{}: frontier SR {sr}", run.display());
+    }
     assert_eq!(
         std::fs::read(a.join("episodes.parquet")).unwrap(),
         std::fs::read(b.join("episodes.parquet")).unwrap()
@@ -79,6 +78,7 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
         ])
         .arg("--checkpoint")
         .arg(&good)
+        .args(["--goal-encoder", "concept"])
         .arg("--mcap")
         .arg(&mcap)
         .arg("--out")
@@ -157,6 +157,16 @@ fn semnav_runs_from_a_checkpoint_and_refuses_one_that_does_not_fit() {
         (
             vec!["--agent", "semnav", "--checkpoint", small.to_str().unwrap()],
             "small.zsonckpt".to_string(),
+        ),
+        // A checkpoint runs only with the goal encoder it was trained with (this one's
+        // predates recorded fingerprints: its encoder's name decides).
+        (
+            vec!["--agent", "semnav", "--checkpoint", good.to_str().unwrap()],
+            "trained with the goal encoder concept (unrecorded), not zclip (sha256:".to_string(),
+        ),
+        (
+            vec!["--agent", "frontier", "--goal-encoder", "none"],
+            "--goal-encoder none: --agent frontier works with a goal encoder".to_string(),
         ),
         (
             vec!["--agent", "random", "--checkpoint", good.to_str().unwrap()],

@@ -128,6 +128,29 @@ fn read_plot(svg: &Path) -> serde_json::Value {
     serde_json::from_str(&out).unwrap()
 }
 
+/// Every file of a run in `out` says whether its inputs were privileged: the table's column, the
+/// MCAP's `/episode` messages, and the `.rrd`'s episode/info document and recording names (read
+/// by rerun's SDK).
+fn assert_privileged(out: &Path, mcap: &Path, rrd: &Path, privileged: bool) {
+    let rows = zson_record::table::read_table(&out.join("episodes.parquet")).unwrap();
+    assert!(
+        rows.iter().all(|r| r.privileged == Some(privileged)),
+        "{rows:?}"
+    );
+    let eps = zson_record::mcap::read_episodes(mcap, Default::default()).unwrap();
+    assert!(eps.iter().all(|e| e.start.privileged == Some(privileged)));
+    let all = common::read_rrd_all(rrd);
+    let episodes = all["episodes"].as_object().unwrap();
+    assert_eq!(episodes.len(), rows.len());
+    for (id, e) in episodes {
+        assert_eq!(e["info"]["privileged"], privileged, "{id}");
+    }
+    for r in all["recordings"].as_array().unwrap() {
+        let name = r["name"].as_str().unwrap();
+        assert_eq!(name.ends_with(" · privileged"), privileged, "{name}");
+    }
+}
+
 #[test]
 fn oracle_objectnav_run_records_and_succeeds() {
     let dir = tempfile::tempdir().unwrap();
@@ -161,6 +184,7 @@ fn oracle_objectnav_run_records_and_succeeds() {
         serde_json::json!(["the oracle plans on the simulator's map"])
     );
     assert!(t.contains("inputs: PRIVILEGED: the oracle"), "{t}");
+    assert_privileged(dir.path(), &mcap, &rrd, true);
     assert_eq!(
         summary["overall"]["success"], 1.0,
         "the oracle always succeeds: {summary}"
@@ -247,6 +271,8 @@ fn random_agent_at_configuration_a_imagenav() {
         serde_json::json!([]),
         "a random agent's inputs"
     );
+    assert_eq!(summary["goal_encoder"], "zclip");
+    assert_privileged(dir.path(), &mcap, &rrd, false);
     verify_rrd(&rrd);
     // The table holds the two episodes, each within the step limit, and the summary's success
     // rate is their mean.

@@ -203,7 +203,7 @@ fn check_files(run: &Run, episodes: usize, depth: bool) {
         );
         assert!(matches!(e.start.map, Some(ImageData::Png { .. })));
         // The default goal encoder's embedding and every step's goal similarity.
-        assert_eq!(e.start.goal_encoder.as_deref(), Some("concept"));
+        assert_eq!(e.start.goal_encoder.as_deref(), Some("zclip"));
         assert_eq!(e.start.goal_embedding.as_ref().map(Vec::len), Some(1024));
         assert!(
             e.steps
@@ -806,7 +806,7 @@ fn resume_refuses_another_runs_files() {
             ][..],
             &[
                 "--max-steps 50 then, 30 now",
-                "--goal-encoder concept then, none now",
+                "--goal-encoder zclip then, none now",
                 "--jpeg-quality 85 then, 50 now",
             ][..],
         ),

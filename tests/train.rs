@@ -167,6 +167,40 @@ fn training_resumes_exactly_and_its_checkpoint_evaluates() {
         ],
     );
     assert!(o.status.success(), "{}", text(&o));
+    // The checkpoint names the goal encoder it was trained with, the default, and the hash of
+    // its weights' file; another encoder is refused.
+    let (config, _, _) =
+        zson_agent::semnav::load_checkpoint(&a.join("checkpoint.zsck"), tch::Device::Cpu).unwrap();
+    assert_eq!(config.goal_encoder, "zclip");
+    let shipped_zclip = std::fs::read(zson_agent::registry::shipped_zclip()).unwrap();
+    assert_eq!(
+        config.goal_encoder_fingerprint,
+        zson_agent::encoder::fingerprint_of(&shipped_zclip)
+    );
+    let o = run(
+        EVAL,
+        &[
+            "--agent",
+            "semnav",
+            "--checkpoint",
+            a.join("checkpoint.zsck").to_str().unwrap(),
+            "--goal-encoder",
+            "concept",
+            "--episodes",
+            "1",
+            "--out",
+            dir.path().join("refused").to_str().unwrap(),
+        ],
+    );
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains(&format!(
+            "trained with the goal encoder zclip ({}), not concept (sha256:",
+            config.goal_encoder_fingerprint
+        )),
+        "{}",
+        text(&o)
+    );
     // The trained network ran: two episodes of at most 30 steps, by the semnav agent from that
     // checkpoint, each step with the policy's action probabilities.
     let rows = zson_record::table::read_table(&eval_out.join("episodes.parquet")).unwrap();

@@ -62,6 +62,16 @@ struct Args {
     #[arg(long)]
     argmax: bool,
 
+    /// frontier: the cosine a view patch must reach with the goal to localise it (default 0.25
+    /// with concept, 0.2 with a learned encoder).
+    #[arg(long, value_name = "COSINE")]
+    frontier_threshold: Option<f32>,
+
+    /// frontier: how much a patch's cosine with the goal must exceed its cosine with every other
+    /// object and room name (default: off with concept, 0.07 with a learned encoder).
+    #[arg(long, value_name = "COSINE")]
+    frontier_label_margin: Option<f32>,
+
     /// Agent configuration: A (1.5 m tall, r 0.1 m, 128×128 RGB) or B (0.88 m, r 0.18 m, 640×480).
     /// Default: B for ObjectNav, A for ImageNav, as in the paper.
     #[arg(long)]
@@ -117,10 +127,10 @@ struct Args {
     #[arg(long)]
     depth: bool,
 
-    /// Goal encoder whose goal embedding and goal–view similarity are recorded: concept (zson's
-    /// CLIP stand-in, needs no weights, privileged: built from semantic labels), clip:PATH (a
-    /// TorchScript CLIP archive such as OpenAI's RN50.pt), zclip (the shipped zson-train-clip
-    /// checkpoint, from RGB alone), zclip:PATH (another such checkpoint) or none.
+    /// Goal encoder the agent works with, and whose goal embedding and goal–view similarity are
+    /// recorded: zclip (the shipped zson-train-clip checkpoint, from RGB alone), zclip:PATH
+    /// (another such checkpoint), clip:PATH (a TorchScript CLIP archive such as OpenAI's RN50.pt),
+    /// concept (zson's CLIP stand-in, privileged: built from semantic labels) or none.
     #[arg(long, default_value = eval::DEFAULT_GOAL_ENCODER)]
     goal_encoder: String,
 
@@ -287,6 +297,22 @@ fn options(a: &Args) -> Result<EvalOptions> {
             a.agent
         );
     }
+    for (flag, v) in [
+        ("--frontier-threshold", a.frontier_threshold),
+        ("--frontier-label-margin", a.frontier_label_margin),
+    ] {
+        if let Some(v) = v {
+            if a.agent != "frontier" {
+                bail!(
+                    "{flag}: only --agent frontier takes it (got --agent {})",
+                    a.agent
+                );
+            }
+            if !(-1.0..=2.0).contains(&v) {
+                bail!("{flag} {v}: expected a cosine difference between -1 and 2");
+            }
+        }
+    }
     if a.threads == 0 {
         bail!("--threads 0: expected at least one thread");
     }
@@ -305,8 +331,11 @@ fn options(a: &Args) -> Result<EvalOptions> {
     let goal_encoder = match a.goal_encoder.as_str() {
         "none" => None,
         // Loaded once, by the run, before any file is created: a bad archive fails there.
-        name if name == "concept" || name.starts_with("clip:") => Some(name.to_string()),
-        name => bail!("--goal-encoder {name}: expected concept, clip:PATH or none"),
+        name if zson_agent::registry::is_encoder_name(name) => Some(name.to_string()),
+        name => bail!(
+            "--goal-encoder {name}: expected {}, or none",
+            zson_agent::registry::ENCODERS
+        ),
     };
     if let Some(d) = &dataset
         && !d.is_file()
@@ -353,6 +382,10 @@ fn options(a: &Args) -> Result<EvalOptions> {
         depth: a.depth,
         goal_encoder,
         argmax: a.argmax,
+        frontier: zson_agent::registry::FrontierLocalisation {
+            threshold: a.frontier_threshold,
+            label_margin: a.frontier_label_margin,
+        },
         checkpoint: a.checkpoint.clone(),
         categories,
     })
@@ -446,7 +479,7 @@ fn run(args: &Args) -> Result<()> {
     }
     print!("{}", summary.table());
     let json = serde_json::json!({
-        "agent": opts.agent_label(), "privileged": privileged, "checkpoint": opts.semnav_checkpoint(), "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
+        "agent": opts.agent_label(), "goal_encoder": opts.goal_encoder, "privileged": privileged, "checkpoint": opts.semnav_checkpoint(), "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
         "seed": opts.seed, "shard": opts.shard.map(|(k, n)| format!("{k}/{n}")), "episodes": results.len(), "overall": summary.overall, "by_category": summary.by_category,
     });
     let tmp = summary_path.with_extension("json.tmp");

@@ -53,10 +53,10 @@ struct Args {
     #[arg(long, default_value_t = 64)]
     image_size: i64,
 
-    /// Goal encoder: concept (zson's CLIP stand-in, privileged: built from semantic labels),
-    /// clip:PATH (a TorchScript CLIP archive), zclip (the shipped zson-train-clip checkpoint) or
-    /// zclip:PATH (another).
-    #[arg(long, default_value = "concept")]
+    /// Goal encoder: zclip (the shipped zson-train-clip checkpoint, from RGB alone), zclip:PATH
+    /// (another), clip:PATH (a TorchScript CLIP archive) or concept (zson's CLIP stand-in,
+    /// privileged: built from semantic labels).
+    #[arg(long, default_value = zson::eval::DEFAULT_GOAL_ENCODER)]
     goal_encoder: String,
 
     /// Leave out EmbCLIP's input (the goal encoder's embedding of each observation).
@@ -153,6 +153,7 @@ fn options(a: &Args) -> Result<TrainOptions> {
     let enc = registry::encoder(&a.goal_encoder)
         .with_context(|| format!("--goal-encoder {}", a.goal_encoder))?;
     let mut o = TrainOptions::new(a.out.clone(), enc.dim() as i64, &enc.name());
+    o.network.goal_encoder_fingerprint = enc.fingerprint();
     o.steps = a.steps;
     o.task = a.task.clone();
     o.reward = a.reward.clone().unwrap_or_else(|| {
@@ -228,6 +229,19 @@ fn run(args: &Args) -> Result<()> {
         "zson-train: {}; preparing {} environments",
         zson_agent::device::describe(),
         opts.envs
+    );
+    // What the policy's goal and observation features come from, as the checkpoint records it.
+    let privileged =
+        registry::privileged_inputs(zson_agent::semnav::NAME, &opts.network.goal_encoder);
+    eprintln!(
+        "zson-train: goal encoder {} ({}); {}",
+        opts.network.goal_encoder,
+        opts.network.goal_encoder_fingerprint,
+        if privileged.is_empty() {
+            "its inputs are a robot's".to_string()
+        } else {
+            format!("PRIVILEGED: {}", privileged.join("; "))
+        }
     );
     let mut t = Trainer::start(opts)?;
     let bar = ProgressBar::new(t.options.steps);

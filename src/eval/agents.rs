@@ -14,10 +14,15 @@ pub fn make_encoder(opts: &EvalOptions) -> Result<Option<Box<dyn GoalEncoder>>> 
         .transpose()
 }
 
-/// The goal encoder an agent works with: the run's, or the concept encoder when the run records
-/// none (`--goal-encoder none`).
+/// The goal encoder an agent works with: the run's (an error for `--goal-encoder none`).
 pub(super) fn agent_encoder(opts: &EvalOptions) -> Result<Box<dyn GoalEncoder>> {
-    let name = opts.goal_encoder.as_deref().unwrap_or("concept");
+    let Some(name) = opts.goal_encoder.as_deref() else {
+        bail!(
+            "--goal-encoder none: --agent {} works with a goal encoder (expected {})",
+            opts.agent,
+            registry::ENCODERS
+        );
+    };
     registry::encoder(name).with_context(|| format!("--goal-encoder {name}"))
 }
 
@@ -41,6 +46,7 @@ pub fn make_agent(opts: &EvalOptions) -> Result<Box<dyn Policy>> {
         },
         checkpoint: checkpoint.clone(),
         argmax: opts.argmax,
+        frontier: opts.frontier,
     };
     registry::agent(name, parts).map_err(|e| match (&e, &checkpoint) {
         (RegistryError::UnknownAgent(_), _) => anyhow::anyhow!("--agent {name}: {e}"),

@@ -172,7 +172,11 @@ impl Worker<'_> {
         let key = format!("{}/{}", ep.scene_id, ep.episode_id);
         let agent_name = self.agent.name().to_string();
         let images = opts.records_images();
-        let needs = self.agent.outputs();
+        // The agent's inputs, and what the recorded goal–view similarity's encoder reads.
+        let needs = self
+            .agent
+            .outputs()
+            .union(self.encoder.map_or(Outputs::NONE, |e| e.outputs()));
         let house = ensure_house(&mut self.house, opts, &ep.scene_id, needs)?;
         let geo = house.geo.clone();
         let env = &mut house.env;
@@ -252,6 +256,7 @@ impl Worker<'_> {
             agent: agent_name,
             checkpoint: opts.semnav_checkpoint().map(|p| p.display().to_string()),
             goal_encoder: encoder.map(|e| e.name()),
+            privileged: Some(!opts.privileged().is_empty()),
             config: opts.config.name.into(),
             seed: opts.seed,
             start_position: obs.position,

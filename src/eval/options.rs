@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use zson_agent::registry::FrontierLocalisation;
 use zson_agent::semnav;
 use zson_record::rrd::Footer;
 use zson_sim::category::Category;
@@ -24,7 +25,7 @@ pub const DEFAULT_MAX_STEPS: u32 = 500;
 /// zson-eval's default JPEG quality of recorded frames.
 pub const DEFAULT_JPEG_QUALITY: u8 = 85;
 /// zson-eval's default goal encoder.
-pub const DEFAULT_GOAL_ENCODER: &str = "concept";
+pub const DEFAULT_GOAL_ENCODER: &str = "zclip";
 
 /// What to evaluate and where to write it.
 #[derive(Debug, Clone)]
@@ -76,12 +77,14 @@ pub struct EvalOptions {
     pub checkpoint: Option<PathBuf>,
     /// `semnav` takes its most likely action instead of sampling one (the paper samples).
     pub argmax: bool,
+    /// `frontier`'s localisation, where not its encoder's defaults.
+    pub frontier: FrontierLocalisation,
 }
 
 impl EvalOptions {
     /// zson-eval's defaults for `episodes` generated episodes of `task` at `config` in the val
     /// houses: the oracle, seed 0, the step limit, HM3D's categories, one thread, no files, the
-    /// concept goal encoder. Programs' flags and tests change what they need from here.
+    /// zclip goal encoder. Programs' flags and tests change what they need from here.
     pub fn new(task: TaskKind, config: AgentConfig, episodes: usize) -> Self {
         Self {
             dataset: None,
@@ -107,6 +110,7 @@ impl EvalOptions {
             goal_encoder: Some(DEFAULT_GOAL_ENCODER.into()),
             checkpoint: None,
             argmax: false,
+            frontier: FrontierLocalisation::default(),
         }
     }
 
@@ -122,7 +126,7 @@ impl EvalOptions {
     /// Why the run's inputs are privileged (empty: a real robot's), by
     /// [`zson_agent::registry::privileged_inputs`].
     pub fn privileged(&self) -> Vec<&'static str> {
-        let encoder = self.goal_encoder.as_deref().unwrap_or("concept");
+        let encoder = self.goal_encoder.as_deref().unwrap_or_default();
         zson_agent::registry::privileged_inputs(&self.agent, encoder)
     }
 
@@ -167,9 +171,15 @@ impl EvalOptions {
             ("raw-rgb", json!(self.raw_rgb)),
             ("depth", json!(self.depth)),
         ]);
-        // Only when given, so that the tables of runs without it keep their bytes.
+        // Only when given, so that the tables of runs without them keep their bytes.
         if let Some(d) = &self.scenes_dir {
             options.insert("scenes-dir", json!(d.display().to_string()));
+        }
+        if let Some(t) = self.frontier.threshold {
+            options.insert("frontier-threshold", json!(t));
+        }
+        if let Some(m) = self.frontier.label_margin {
+            options.insert("frontier-label-margin", json!(m));
         }
         options
     }

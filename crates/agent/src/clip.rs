@@ -12,8 +12,9 @@ use std::path::{Path, PathBuf};
 
 use instant_clip_tokenizer::{Token, Tokenizer};
 use tch::{CModule, Device, Kind, Tensor};
+use zson_sim::render::Outputs;
 
-use crate::encoder::{EncoderError, GoalEncoder, View, normalize, require_rgb};
+use crate::encoder::{EncoderError, GoalEncoder, View, fingerprint_of, normalize, require_rgb};
 
 /// CLIP's input side.
 pub const INPUT_SIZE: i64 = 224;
@@ -66,6 +67,7 @@ pub struct ClipEncoder {
     tokenizer: Tokenizer,
     device: Device,
     dim: usize,
+    fingerprint: String,
 }
 
 impl std::fmt::Debug for ClipEncoder {
@@ -85,6 +87,10 @@ impl ClipEncoder {
             message: libtorch_message(&e),
         })?;
         module.set_eval();
+        let bytes = std::fs::read(path).map_err(|e| ClipError::Load {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         let tokenizer = Tokenizer::new();
         let mut enc = Self {
             path: path.to_path_buf(),
@@ -92,6 +98,7 @@ impl ClipEncoder {
             tokenizer,
             device,
             dim: 0,
+            fingerprint: fingerprint_of(&bytes),
         };
         let image = enc.run_image(&Tensor::zeros(
             [1, 3, INPUT_SIZE, INPUT_SIZE],
@@ -207,6 +214,14 @@ impl GoalEncoder for ClipEncoder {
 
     fn dim(&self) -> usize {
         self.dim
+    }
+
+    fn outputs(&self) -> Outputs {
+        Outputs::RGB
+    }
+
+    fn fingerprint(&self) -> String {
+        self.fingerprint.clone()
     }
 
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {

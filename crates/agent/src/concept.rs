@@ -21,10 +21,11 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 
 use zson_sim::category::Category;
+use zson_sim::render::Outputs;
 use zson_sim::rng::{Rng, seed_for};
 use zson_sim::room::RoomType;
 
-use crate::encoder::{EncoderError, GoalEncoder, View, normalize};
+use crate::encoder::{EncoderError, GoalEncoder, View, fingerprint_of, normalize};
 use crate::shown::Shown;
 use crate::vocab::{FAMILIES, Meaning, STOP_WORDS, lookup, words};
 
@@ -203,6 +204,15 @@ impl GoalEncoder for ConceptEncoder {
 
     fn dim(&self) -> usize {
         self.params.dim
+    }
+
+    fn outputs(&self) -> Outputs {
+        Outputs::SEMANTIC
+    }
+
+    fn fingerprint(&self) -> String {
+        // Its parameters decide every embedding (their seed draws the directions).
+        fingerprint_of(format!("{:?}", self.params).as_bytes())
     }
 
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {

@@ -39,10 +39,52 @@ pub trait GoalEncoder: Send + Sync {
     fn name(&self) -> String;
     /// Dimension of the embeddings.
     fn dim(&self) -> usize;
+    /// The renderer's outputs its views need: RGB for the encoders that see pixels, semantic ids
+    /// for `concept` (which makes a run that uses it privileged).
+    fn outputs(&self) -> Outputs;
+    /// What identifies the weights or parameters behind the embeddings (`sha256:` and the hex
+    /// digest of a checkpoint file, as `sha256sum` prints it). A SemanticNav checkpoint records
+    /// its encoder's, and refuses an encoder with another.
+    fn fingerprint(&self) -> String;
     /// Embeds a view (image goal or observation).
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError>;
     /// Embeds a text (an object goal: "sofa", "kitchen sink", "a sink and a stove").
     fn embed_text(&self, text: &str) -> Result<Vec<f32>, EncoderError>;
+    /// Embeds each of the `k`×`k` patches of a view, row by row from the top left. By default
+    /// each patch is cut out ([`sub_frame`], `width / k` × `height / k` pixels) and embedded as
+    /// a view; an encoder with a dense feature map pools it by region instead, in one pass.
+    fn embed_patches(&self, view: View<'_>, k: usize) -> Result<Vec<Vec<f32>>, EncoderError> {
+        let frame = view.frame;
+        let (pw, ph) = (frame.width / k.max(1), frame.height / k.max(1));
+        let mut out = Vec::with_capacity(k * k);
+        for py in 0..k {
+            for px in 0..k {
+                let patch = sub_frame(frame, px * pw, py * ph, pw, ph);
+                out.push(self.embed_view(View {
+                    frame: &patch,
+                    labels: view.labels,
+                })?);
+            }
+        }
+        Ok(out)
+    }
+    /// [`embed_view`](Self::embed_view) and [`embed_patches`](Self::embed_patches) of one view
+    /// (one pass for an encoder that pools a feature map).
+    fn embed_view_and_patches(
+        &self,
+        view: View<'_>,
+        k: usize,
+    ) -> Result<(Vec<f32>, Vec<Vec<f32>>), EncoderError> {
+        Ok((self.embed_view(view)?, self.embed_patches(view, k)?))
+    }
+}
+
+/// `sha256:` and the hex SHA-256 of `bytes`: a checkpoint's [`GoalEncoder::fingerprint`].
+pub fn fingerprint_of(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(bytes);
+    let hex: String = digest.iter().map(|b| format!("{b:02x}")).collect();
+    format!("sha256:{hex}")
 }
 
 /// An error unless `frame` has its RGB pixels (the encoders that see RGB alone need them).
@@ -96,20 +138,11 @@ pub fn patch_similarities(
     goal: &[f32],
     k: usize,
 ) -> Result<Vec<f32>, EncoderError> {
-    let frame = view.frame;
-    let (pw, ph) = (frame.width / k.max(1), frame.height / k.max(1));
-    let mut out = Vec::with_capacity(k * k);
-    for py in 0..k {
-        for px in 0..k {
-            let patch = sub_frame(frame, px * pw, py * ph, pw, ph);
-            let v = encoder.embed_view(View {
-                frame: &patch,
-                labels: view.labels,
-            })?;
-            out.push(similarity(&v, goal));
-        }
-    }
-    Ok(out)
+    Ok(encoder
+        .embed_patches(view, k)?
+        .iter()
+        .map(|v| similarity(v, goal))
+        .collect())
 }
 
 /// How much the SemanticNav policy's patch similarities are scaled after centring.
@@ -126,12 +159,13 @@ pub fn observation_features(
     goal: &[f32],
     patches: usize,
 ) -> Result<Vec<f32>, EncoderError> {
-    let mut out = encoder.embed_view(view)?;
-    if patches > 0 {
-        let sims = patch_similarities(encoder, view, goal, patches)?;
-        let mean = sims.iter().sum::<f32>() / sims.len() as f32;
-        out.extend(sims.iter().map(|s| (s - mean) * PATCH_SCALE));
+    if patches == 0 {
+        return encoder.embed_view(view);
     }
+    let (mut out, embedded) = encoder.embed_view_and_patches(view, patches)?;
+    let sims: Vec<f32> = embedded.iter().map(|v| similarity(v, goal)).collect();
+    let mean = sims.iter().sum::<f32>() / sims.len() as f32;
+    out.extend(sims.iter().map(|s| (s - mean) * PATCH_SCALE));
     Ok(out)
 }
 

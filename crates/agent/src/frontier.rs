@@ -16,8 +16,11 @@ use zson_sim::render::{Frame, Outputs};
 use zson_sim::task::{Env, Observation};
 
 use crate::concept::{ConceptEncoder, ConceptParams};
-use crate::encoder::{EncoderError, GoalEncoder, View, patch_similarities};
+use crate::encoder::{EncoderError, GoalEncoder, View, similarity};
 use crate::policy::{Body, Decision, GoalSpec, Policy, PolicyError};
+use crate::vocab::{Meaning, lookup, words};
+use zson_sim::category::Category;
+use zson_sim::room::RoomType;
 
 /// The frontier agent's parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,10 +41,51 @@ pub struct FrontierParams {
     pub patches: usize,
     /// A patch whose similarity to the goal reaches this localises the goal.
     pub threshold: f32,
+    /// And its similarity to the goal must exceed its similarity to every other label by this
+    /// much: the names of the object categories and room types the goal text does not name
+    /// (CLIP's zero-shot classification over a label set). Negative infinity: off.
+    pub label_margin: f32,
     /// STOP once this close to the localised goal, metres.
     pub stop_distance: f32,
     /// A waypoint this far along the planned path is steered to, metres.
     pub lookahead: f32,
+}
+
+impl FrontierParams {
+    /// The defaults for the goal encoder named `encoder`. `concept`'s levels are constants, so an
+    /// absolute threshold localises with it; a learned encoder's cosines differ by category (zclip's
+    /// matched level runs from 0.29 for toilets to 0.43 for sofas), so the goal must also beat
+    /// the other labels. zclip's values were chosen on train houses (docs/AGENTS.md).
+    pub fn for_encoder(encoder: &str) -> Self {
+        let d = Self::default();
+        if encoder == "concept" {
+            d
+        } else {
+            Self {
+                threshold: ZCLIP_THRESHOLD,
+                label_margin: ZCLIP_LABEL_MARGIN,
+                ..d
+            }
+        }
+    }
+}
+
+/// [`FrontierParams::for_encoder`]'s absolute threshold for learned encoders.
+pub const ZCLIP_THRESHOLD: f32 = 0.2;
+/// [`FrontierParams::for_encoder`]'s label margin for learned encoders.
+pub const ZCLIP_LABEL_MARGIN: f32 = 0.07;
+
+/// The labels a text goal is told apart from: the names of every object category and room type
+/// that none of its words names.
+pub fn other_labels(goal: &str) -> Vec<String> {
+    let named: Vec<Meaning> = words(goal).iter().filter_map(|w| lookup(w)).collect();
+    Category::ALL
+        .iter()
+        .map(|&c| Meaning::Object(c))
+        .chain(RoomType::ALL.iter().map(|&r| Meaning::Room(r)))
+        .filter(|m| !named.contains(m))
+        .map(|m| m.name().replace('_', " "))
+        .collect()
 }
 
 impl Default for FrontierParams {
@@ -56,6 +100,7 @@ impl Default for FrontierParams {
             patches: 3,
             // The concept encoder's matched level is about 0.30 and unmatched 0.15 (±0.03).
             threshold: 0.25,
+            label_margin: f32::NEG_INFINITY,
             stop_distance: 0.8,
             lookahead: 0.5,
         }
@@ -71,6 +116,8 @@ pub struct FrontierPolicy {
     params: FrontierParams,
     encoder: Box<dyn GoalEncoder>,
     goal: Option<Vec<f32>>,
+    /// The embeddings of [`other_labels`] of the goal (only with a finite label margin).
+    others: Vec<Vec<f32>>,
     target: Option<Vec2>,
     spin_left: u32,
     map: Vec<u8>,
@@ -107,6 +154,7 @@ impl FrontierPolicy {
             params,
             encoder,
             goal: None,
+            others: Vec::new(),
             target: None,
             spin_left: 0,
             map: vec![UNKNOWN; n * n],
@@ -309,11 +357,17 @@ impl FrontierPolicy {
             frame,
             labels: body.labels,
         };
-        let sims = patch_similarities(self.encoder.as_ref(), view, goal, k)?;
+        let patches = self.encoder.embed_patches(view, k)?;
         let mut best: Option<(f32, usize, usize)> = None;
-        for (i, &s) in sims.iter().enumerate() {
+        for (i, p) in patches.iter().enumerate() {
             let (px, py) = (i % k, i / k);
-            if s >= self.params.threshold && best.is_none_or(|(b, _, _)| s > b) {
+            let s = similarity(p, goal);
+            let beats_others = self.others.is_empty()
+                || self
+                    .others
+                    .iter()
+                    .all(|o| s - similarity(p, o) >= self.params.label_margin);
+            if s >= self.params.threshold && beats_others && best.is_none_or(|(b, _, _)| s > b) {
                 best = Some((s, px * pw + pw / 2, py * ph + ph / 2));
             }
         }
@@ -374,11 +428,12 @@ impl Policy for FrontierPolicy {
     }
 
     fn outputs(&self) -> Outputs {
-        Outputs {
-            rgb: false,
+        // Depth for the map; whatever the goal encoder reads for goal localisation.
+        let depth = Outputs {
             depth: true,
-            semantic: true,
-        }
+            ..Outputs::NONE
+        };
+        depth.union(self.encoder.outputs())
     }
 
     fn reset(
@@ -398,6 +453,14 @@ impl Policy for FrontierPolicy {
             // The baseline localises object goals; an image goal leaves it exploring.
             GoalSpec::Image(_) => None,
         };
+        self.others.clear();
+        if let GoalSpec::Text(text) = goal
+            && self.params.label_margin.is_finite()
+        {
+            for label in other_labels(text) {
+                self.others.push(self.encoder.embed_text(&label)?);
+            }
+        }
         Ok(())
     }
 
@@ -500,6 +563,26 @@ mod tests {
     }
 
     #[test]
+    fn a_goal_is_told_apart_from_every_label_it_does_not_name() {
+        let all = Category::ALL.len() + RoomType::ALL.len();
+        let sink = other_labels("kitchen sink");
+        assert_eq!(sink.len(), all - 2);
+        assert!(!sink.contains(&"sink".into()) && !sink.contains(&"kitchen".into()));
+        assert!(sink.contains(&"bed".into()) && sink.contains(&"bathroom".into()));
+        // Synonyms name their category; multi-word names keep their spaces.
+        let couch = other_labels("a couch");
+        assert!(!couch.contains(&"sofa".into()) && couch.contains(&"tv monitor".into()));
+        assert_eq!(other_labels("a sink and a stove").len(), all - 2);
+        assert_eq!(other_labels("something else").len(), all);
+        let d = FrontierParams::for_encoder("concept");
+        assert_eq!(d.label_margin, f32::NEG_INFINITY);
+        assert_eq!(
+            FrontierParams::for_encoder("zclip").label_margin,
+            ZCLIP_LABEL_MARGIN
+        );
+    }
+
+    #[test]
     fn depth_of_a_wall_ahead_maps_free_floor_then_the_wall() {
         let env = env();
         let cam = env.config().camera;
@@ -548,6 +631,14 @@ mod tests {
 
         fn dim(&self) -> usize {
             2
+        }
+
+        fn outputs(&self) -> Outputs {
+            Outputs::SEMANTIC
+        }
+
+        fn fingerprint(&self) -> String {
+            "test".into()
         }
 
         fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {
@@ -680,6 +771,14 @@ mod tests {
 
         fn dim(&self) -> usize {
             2
+        }
+
+        fn outputs(&self) -> Outputs {
+            Outputs::SEMANTIC
+        }
+
+        fn fingerprint(&self) -> String {
+            "test".into()
         }
 
         fn embed_view(&self, _view: View<'_>) -> Result<Vec<f32>, EncoderError> {

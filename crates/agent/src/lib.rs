@@ -18,7 +18,8 @@
 //! let geo = Arc::new(SceneGeometry::new(SceneGenerator::new().split_scene(Split::Val, 0)?)?);
 //! let mut env = Env::new(geo.clone(), AgentConfig::B, None);
 //! let episode = objectnav_episodes(&geo, env.nav(), &Category::HM3D, 1, 0, 1.0).remove(0);
-//! let parts = AgentParts { encoder: None, checkpoint: None, argmax: false };
+//! let parts = AgentParts::default(); // the random agent needs no encoder nor checkpoint
+
 //! let mut agent = registry::agent("random", parts)?;
 //! let mut obs = env.reset(&episode)?;
 //! let text = episode.goal_text();

@@ -55,6 +55,15 @@ pub enum RegistryError {
     Zclip(#[from] ZclipError),
 }
 
+/// Whether `name` has the form of a goal encoder's name (what [`encoder`] takes), without loading
+/// anything: programs check their flags with it before they start work.
+pub fn is_encoder_name(name: &str) -> bool {
+    matches!(name, "concept" | "zclip")
+        || ["clip:", "zclip:"]
+            .iter()
+            .any(|p| name.strip_prefix(p).is_some_and(|rest| !rest.is_empty()))
+}
+
 /// The goal encoder `name` names: `concept` (default parameters), `zclip` (the shipped
 /// checkpoint, [`shipped_zclip`]), `clip:PATH` (a TorchScript CLIP archive, on the GPU when there
 /// is one) or `zclip:PATH` (a checkpoint of `zson-train-clip`).
@@ -81,6 +90,7 @@ pub fn encoder(name: &str) -> Result<Box<dyn GoalEncoder>, RegistryError> {
 }
 
 /// What building an agent may need besides its name.
+#[derive(Default)]
 pub struct AgentParts {
     /// The goal encoder the agent works with, for the agents that use one ([`uses_encoder`]).
     pub encoder: Option<Box<dyn GoalEncoder>>,
@@ -88,6 +98,19 @@ pub struct AgentParts {
     pub checkpoint: Option<std::path::PathBuf>,
     /// SemanticNav takes its most likely action instead of sampling.
     pub argmax: bool,
+    /// The frontier explorer's goal localisation: its absolute threshold and label margin
+    /// (`None`: [`FrontierParams::for_encoder`]'s).
+    pub frontier: FrontierLocalisation,
+}
+
+/// Overrides of the frontier explorer's localisation ([`FrontierParams`]' `threshold` and
+/// `label_margin`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrontierLocalisation {
+    /// The absolute threshold.
+    pub threshold: Option<f32>,
+    /// The margin over the other labels.
+    pub label_margin: Option<f32>,
 }
 
 /// Whether the agent `name` works with a goal encoder (the frontier explorer localises goals
@@ -116,15 +139,22 @@ pub fn agent(name: &str, parts: AgentParts) -> Result<Box<dyn Policy>, RegistryE
         encoder,
         checkpoint,
         argmax,
+        frontier,
     } = parts;
     let encoder = || encoder.ok_or(RegistryError::NoEncoder(name.to_string()));
     match name {
         "random" => Ok(Box::new(RandomPolicy::default())),
         "oracle" => Ok(Box::new(OraclePolicy)),
-        "frontier" => Ok(Box::new(FrontierPolicy::new(
-            FrontierParams::default(),
-            encoder()?,
-        ))),
+        "frontier" => {
+            let encoder = encoder()?;
+            let d = FrontierParams::for_encoder(&encoder.name());
+            let params = FrontierParams {
+                threshold: frontier.threshold.unwrap_or(d.threshold),
+                label_margin: frontier.label_margin.unwrap_or(d.label_margin),
+                ..d
+            };
+            Ok(Box::new(FrontierPolicy::new(params, encoder)))
+        }
         semnav::NAME => {
             let ckpt = checkpoint.ok_or(RegistryError::NoCheckpoint)?;
             Ok(Box::new(SemNavPolicy::load(&ckpt, encoder()?, argmax)?))
@@ -142,6 +172,17 @@ mod tests {
             encoder: Some(encoder("concept").unwrap()),
             checkpoint: None,
             argmax: false,
+            frontier: FrontierLocalisation::default(),
+        }
+    }
+
+    #[test]
+    fn encoder_names_are_told_apart_without_loading() {
+        for ok in ["concept", "zclip", "clip:rn50.pt", "zclip:z.ckpt"] {
+            assert!(is_encoder_name(ok), "{ok}");
+        }
+        for bad in ["", "clip", "clip:", "zclip:", "none", "Concept", "rn50.pt"] {
+            assert!(!is_encoder_name(bad), "{bad}");
         }
     }
 
@@ -165,6 +206,7 @@ mod tests {
             encoder: None,
             checkpoint: None,
             argmax: false,
+            frontier: FrontierLocalisation::default(),
         };
         let e = agent("frontier", bare()).err().unwrap().to_string();
         assert_eq!(e, "frontier needs a goal encoder");

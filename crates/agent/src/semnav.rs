@@ -48,8 +48,12 @@ pub struct SemNavConfig {
     pub image_size: i64,
     /// Goal embedding dimension (the goal encoder's).
     pub goal_dim: i64,
-    /// The goal encoder the policy was trained with ("concept", "clip:…").
+    /// The goal encoder the policy was trained with ("zclip", "concept", "clip:…").
     pub goal_encoder: String,
+    /// That encoder's [`GoalEncoder::fingerprint`] (empty in checkpoints older than it, which
+    /// are checked by the encoder's name instead).
+    #[serde(default)]
+    pub goal_encoder_fingerprint: String,
     /// Visual feature size.
     pub visual_dim: i64,
     /// Previous-action embedding size.
@@ -81,6 +85,7 @@ impl SemNavConfig {
             image_size: 128,
             goal_dim,
             goal_encoder: goal_encoder.to_string(),
+            goal_encoder_fingerprint: String::new(),
             visual_dim: 512,
             action_dim: 32,
             hidden: 512,
@@ -178,9 +183,51 @@ pub enum SemNavError {
         /// Its dimension.
         got: usize,
     },
+    /// The checkpoint was trained with another goal encoder: its inputs would mean something
+    /// else.
+    #[error(
+        "{path}: trained with the goal encoder {trained} ({recorded}), not {given}; pass --goal-encoder {trained}"
+    )]
+    OtherEncoder {
+        /// The file.
+        path: PathBuf,
+        /// The name of the encoder it was trained with.
+        trained: String,
+        /// That encoder's fingerprint, as recorded ("unrecorded" in older checkpoints).
+        recorded: String,
+        /// The encoder in use and its fingerprint.
+        given: String,
+    },
     /// libtorch refused.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
+}
+
+impl SemNavConfig {
+    /// Whether `encoder` is the one this network was trained with: the same fingerprint, or,
+    /// for checkpoints that recorded none, the same name.
+    pub fn trained_with(&self, encoder: &dyn GoalEncoder) -> bool {
+        if self.goal_encoder_fingerprint.is_empty() {
+            self.goal_encoder == encoder.name()
+        } else {
+            self.goal_encoder_fingerprint == encoder.fingerprint()
+        }
+    }
+
+    /// The error for running this network, read from `path`, with `encoder`: `None` when it
+    /// is the one it was trained with ([`trained_with`](Self::trained_with)).
+    pub fn encoder_error(&self, path: &Path, encoder: &dyn GoalEncoder) -> Option<SemNavError> {
+        (!self.trained_with(encoder)).then(|| SemNavError::OtherEncoder {
+            path: path.to_path_buf(),
+            trained: self.goal_encoder.clone(),
+            recorded: if self.goal_encoder_fingerprint.is_empty() {
+                "unrecorded".into()
+            } else {
+                self.goal_encoder_fingerprint.clone()
+            },
+            given: format!("{} ({})", encoder.name(), encoder.fingerprint()),
+        })
+    }
 }
 
 /// The network.
@@ -645,7 +692,8 @@ pub struct SemNavPolicy {
 }
 
 impl SemNavPolicy {
-    /// Loads `checkpoint` for `encoder`, refusing a goal-dimension mismatch.
+    /// Loads `checkpoint` for `encoder`, refusing an encoder other than the one it was trained
+    /// with, and a goal-dimension mismatch.
     pub fn load(
         checkpoint: &Path,
         encoder: Box<dyn GoalEncoder>,
@@ -653,6 +701,9 @@ impl SemNavPolicy {
     ) -> Result<Self, SemNavError> {
         let device = Device::cuda_if_available();
         let (config, vs, net) = load_checkpoint(checkpoint, device)?;
+        if let Some(e) = config.encoder_error(checkpoint, encoder.as_ref()) {
+            return Err(e);
+        }
         if config.goal_dim != encoder.dim() as i64 {
             return Err(SemNavError::GoalDim {
                 path: checkpoint.to_path_buf(),
@@ -699,11 +750,8 @@ impl Policy for SemNavPolicy {
     }
 
     fn outputs(&self) -> Outputs {
-        Outputs {
-            rgb: true,
-            depth: false,
-            semantic: true,
-        }
+        // RGB for the visual encoder; whatever the goal encoder reads for its features.
+        Outputs::RGB.union(self.encoder.outputs())
     }
 
     fn reset(&mut self, goal: GoalSpec<'_>, body: &Body<'_>, seed: u64) -> Result<(), PolicyError> {
@@ -954,6 +1002,44 @@ mod tests {
         assert!(e.contains("junk") && e.contains("not a zson"), "{e}");
         std::fs::write(dir.path().join("cut"), &first[..first.len() / 2]).unwrap();
         assert!(load_checkpoint(&dir.path().join("cut"), Device::Cpu).is_err());
+    }
+
+    #[test]
+    fn a_checkpoint_runs_only_with_the_encoder_weights_it_was_trained_with() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.zsonckpt");
+        let trained = ConceptEncoder::new(ConceptParams::default());
+        let other = ConceptEncoder::new(ConceptParams {
+            seed: 7,
+            ..ConceptParams::default()
+        });
+        assert_ne!(trained.fingerprint(), other.fingerprint());
+        let (vs, net) = build(1024);
+        let config = SemNavConfig {
+            goal_encoder_fingerprint: trained.fingerprint(),
+            ..net.config.clone()
+        };
+        save_checkpoint(&path, &config, &vs).unwrap();
+        assert!(SemNavPolicy::load(&path, Box::new(trained.clone()), false).is_ok());
+        // The same name, other weights: refused, naming both fingerprints.
+        let e = SemNavPolicy::load(&path, Box::new(other.clone()), false)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("f.zsonckpt")
+                && e.contains(&trained.fingerprint())
+                && e.contains(&other.fingerprint()),
+            "{e}"
+        );
+        // Without a recorded fingerprint the name decides.
+        assert!(net.config.goal_encoder_fingerprint.is_empty());
+        assert!(net.config.trained_with(&other));
+        let renamed = SemNavConfig {
+            goal_encoder: "zclip".into(),
+            ..net.config.clone()
+        };
+        assert!(!renamed.trained_with(&trained));
     }
 
     #[test]

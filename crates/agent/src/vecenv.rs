@@ -378,11 +378,11 @@ fn load_house(
         .split_scene(setup.split, index)
         .map_err(|e| house_error(&scene_id, &e))?;
     let geo = Arc::new(SceneGeometry::new(scene).map_err(|e| house_error(&scene_id, &e))?);
-    let outputs = Outputs {
-        rgb: true,
-        depth: false,
-        // The goal encoder's observation embedding reads semantic pixels.
-        semantic: setup.obs_embedding,
+    // RGB for the visual encoder; the goal encoder's own inputs for the observation embedding.
+    let outputs = if setup.obs_embedding {
+        Outputs::RGB.union(encoder.outputs())
+    } else {
+        Outputs::RGB
     };
     let mut env = Env::new(geo.clone(), setup.config, Some(outputs));
     env.max_steps = setup.max_steps;

@@ -157,6 +157,7 @@ mod tests {
             agent: "x".into(),
             checkpoint: None,
             goal_encoder: None,
+            privileged: None,
             config: "B".into(),
             seed: 0,
             geodesic_distance: 3.0,

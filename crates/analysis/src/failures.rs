@@ -356,6 +356,7 @@ mod tests {
                 agent: "a".into(),
                 checkpoint: None,
                 goal_encoder: None,
+                privileged: Some(false),
                 config: "B".into(),
                 seed: 0,
                 start_position: [0.0; 3],

@@ -252,6 +252,7 @@ pub fn load_eval_metrics(path: &Path) -> Result<HabitatRun, HabitatError> {
             agent: "zson".into(),
             checkpoint: None,
             goal_encoder: None,
+            privileged: None,
             config: String::new(),
             seed: 0,
             geodesic_distance: geodesic as f32,

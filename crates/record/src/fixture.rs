@@ -48,6 +48,7 @@ pub fn episode(scene: &str, n: u32, steps: u32) -> EpisodeRecord {
         agent: "random".into(),
         checkpoint: None,
         goal_encoder: None,
+        privileged: Some(false),
         config: "A".into(),
         seed: 7,
         start_position: [1.0, 0.0, 2.0],

@@ -176,9 +176,13 @@ pub struct EpisodeStart {
     /// The policy checkpoint, when the agent has one.
     #[serde(default)]
     pub checkpoint: Option<String>,
-    /// The goal encoder ("concept", "clip:PATH"), when the agent uses one.
+    /// The goal encoder ("zclip", "concept", "clip:PATH"), when the agent uses one.
     #[serde(default)]
     pub goal_encoder: Option<String>,
+    /// Whether any of the agent's inputs came from ground truth (the oracle's map, the
+    /// `concept` encoder's semantic labels); `None` where unknown (older recordings).
+    #[serde(default)]
+    pub privileged: Option<bool>,
     /// Agent configuration ("A", "B").
     #[serde(default)]
     pub config: String,

@@ -38,6 +38,27 @@ impl Outputs {
         depth: false,
         semantic: false,
     };
+    /// Semantic ids only.
+    pub const SEMANTIC: Outputs = Outputs {
+        rgb: false,
+        depth: false,
+        semantic: true,
+    };
+    /// None.
+    pub const NONE: Outputs = Outputs {
+        rgb: false,
+        depth: false,
+        semantic: false,
+    };
+
+    /// The outputs either asks for.
+    pub const fn union(self, other: Outputs) -> Outputs {
+        Outputs {
+            rgb: self.rgb || other.rgb,
+            depth: self.depth || other.depth,
+            semantic: self.semantic || other.semantic,
+        }
+    }
 }
 
 /// A rendered view. Images are row-major, row 0 at the top. Buffers of outputs not asked for are

@@ -5,8 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use tch::{Device, Kind, Tensor, nn};
+use zson_sim::render::Outputs;
 
-use crate::encoder::{EncoderError, GoalEncoder, View, require_rgb};
+use crate::encoder::{EncoderError, GoalEncoder, View, fingerprint_of, require_rgb};
 use crate::zclip::model::{Zclip, ZclipConfig};
 
 const MAGIC: &[u8; 8] = b"ZSONCLIP";
@@ -65,16 +66,25 @@ pub fn save(path: &Path, header: &ZclipHeader, vs: &nn::VarStore) -> Result<(), 
 
 /// Reads a checkpoint into a model on `device`.
 pub fn load(path: &Path, device: Device) -> Result<(ZclipHeader, nn::VarStore, Zclip), ZclipError> {
-    let bad = |what: String| ZclipError::Format {
-        path: path.to_path_buf(),
-        what,
-    };
     let bytes = std::fs::read(path).map_err(|source| ZclipError::Io {
         path: path.to_path_buf(),
         source,
     })?;
+    load_bytes(path, &bytes, device)
+}
+
+/// [`load`] of a checkpoint's bytes, read from `path` (which errors name).
+fn load_bytes(
+    path: &Path,
+    bytes: &[u8],
+    device: Device,
+) -> Result<(ZclipHeader, nn::VarStore, Zclip), ZclipError> {
+    let bad = |what: String| ZclipError::Format {
+        path: path.to_path_buf(),
+        what,
+    };
     let (json, weights) =
-        crate::framed::split(&bytes, MAGIC, FORMAT).map_err(|e| bad(e.to_string()))?;
+        crate::framed::split(bytes, MAGIC, FORMAT).map_err(|e| bad(e.to_string()))?;
     let header: ZclipHeader =
         serde_json::from_slice(json).map_err(|e| bad(format!("header: {e}")))?;
     let mut vs = nn::VarStore::new(device);
@@ -90,6 +100,7 @@ pub struct ZclipEncoder {
     /// The name `--goal-encoder` knows it by.
     name: String,
     dim: usize,
+    fingerprint: String,
     // tch's modules are `Send` but not `Sync`; workers take turns.
     model: std::sync::Mutex<Zclip>,
     // Owns the model's variables.
@@ -113,11 +124,16 @@ impl ZclipEncoder {
 
     /// Loads the checkpoint at `path` under the name `name` (the shipped one is `zclip`).
     pub fn load_named(path: &Path, name: &str) -> Result<Self, ZclipError> {
-        let (header, vs, model) = load(path, Device::Cpu)?;
+        let bytes = std::fs::read(path).map_err(|source| ZclipError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let (header, vs, model) = load_bytes(path, &bytes, Device::Cpu)?;
         Ok(Self {
             path: path.to_path_buf(),
             name: name.to_string(),
             dim: header.config.dim as usize,
+            fingerprint: fingerprint_of(&bytes),
             model: std::sync::Mutex::new(model),
             _vs: vs,
         })
@@ -147,10 +163,39 @@ impl GoalEncoder for ZclipEncoder {
         self.dim
     }
 
+    fn outputs(&self) -> Outputs {
+        Outputs::RGB
+    }
+
+    fn fingerprint(&self) -> String {
+        self.fingerprint.clone()
+    }
+
     fn embed_view(&self, view: View<'_>) -> Result<Vec<f32>, EncoderError> {
         let f = view.frame;
         require_rgb(f, "zclip")?;
         self.with_model(|m| Self::to_vec(&m.encode_images(&m.images(&[f]))))
+    }
+
+    fn embed_patches(&self, view: View<'_>, k: usize) -> Result<Vec<Vec<f32>>, EncoderError> {
+        Ok(self.embed_view_and_patches(view, k)?.1)
+    }
+
+    fn embed_view_and_patches(
+        &self,
+        view: View<'_>,
+        k: usize,
+    ) -> Result<(Vec<f32>, Vec<Vec<f32>>), EncoderError> {
+        let f = view.frame;
+        require_rgb(f, "zclip")?;
+        self.with_model(|m| {
+            let (whole, patches) = m.encode_image_regions(&m.images(&[f]), k as i64);
+            let patches = Self::to_vec(&patches)?;
+            Ok((
+                Self::to_vec(&whole)?,
+                patches.chunks(self.dim).map(<[f32]>::to_vec).collect(),
+            ))
+        })
     }
 
     fn embed_text(&self, text: &str) -> Result<Vec<f32>, EncoderError> {

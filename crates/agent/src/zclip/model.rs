@@ -47,7 +47,9 @@ pub const INITIAL_TEMPERATURE: f64 = 0.07;
 /// The two towers and the temperature.
 pub struct Zclip {
     config: ZclipConfig,
+    /// The convolutions, to the 8×8 feature map.
     image: nn::Sequential,
+    image_proj: nn::Linear,
     tokens: nn::Embedding,
     text: nn::Sequential,
     log_scale: Tensor,
@@ -66,6 +68,11 @@ impl std::fmt::Debug for Zclip {
 /// CLIP's per-channel mean and standard deviation, as zclip normalises its input too.
 const MEAN: [f64; 3] = crate::clip::MEAN;
 const STD: [f64; 3] = crate::clip::STD;
+
+/// Rows scaled to unit length.
+fn unit(e: &Tensor) -> Tensor {
+    e / e.norm_scalaropt_dim(2, [1], true).clamp_min(1e-6)
+}
 
 fn gn(p: nn::Path, c: i64) -> nn::GroupNorm {
     nn::group_norm(p, 8, c, Default::default())
@@ -94,14 +101,7 @@ impl Zclip {
                 .add_fn(|x| x.relu());
             cin = cout;
         }
-        let image = image
-            .add_fn(|x| x.mean_dim(&[2i64, 3][..], false, Kind::Float))
-            .add(nn::linear(
-                p / "image_proj",
-                cin,
-                config.dim,
-                Default::default(),
-            ));
+        let image_proj = nn::linear(p / "image_proj", cin, config.dim, Default::default());
         let tokens = nn::embedding(
             p / "tokens",
             config.buckets,
@@ -130,6 +130,7 @@ impl Zclip {
         Self {
             config,
             image,
+            image_proj,
             tokens,
             text,
             log_scale,
@@ -165,8 +166,30 @@ impl Zclip {
 
     /// Unit image embeddings `[n, dim]` of preprocessed images.
     pub fn encode_images(&self, x: &Tensor) -> Tensor {
-        let e = self.image.forward(x);
-        &e / e.norm_scalaropt_dim(2, [1], true).clamp_min(1e-6)
+        let pooled = self
+            .image
+            .forward(x)
+            .mean_dim(&[2i64, 3][..], false, Kind::Float);
+        unit(&self.image_proj.forward(&pooled))
+    }
+
+    /// One image's unit embedding `[1, dim]` and the unit embeddings `[k·k, dim]` of its `k`×`k`
+    /// regions, row by row from the top left, from one pass: the feature map is average-pooled
+    /// over the whole and over each region (adaptive pooling, as MaskCLIP reads CLIP's dense
+    /// features), then projected. The projection is linear, so the whole's embedding is the one
+    /// [`encode_images`](Self::encode_images) gives.
+    pub fn encode_image_regions(&self, x: &Tensor, k: i64) -> (Tensor, Tensor) {
+        let map = self.image.forward(x);
+        let whole = map.mean_dim(&[2i64, 3][..], false, Kind::Float);
+        let regions = map
+            .adaptive_avg_pool2d([k, k])
+            .flatten(2, 3)
+            .squeeze_dim(0)
+            .transpose(0, 1);
+        (
+            unit(&self.image_proj.forward(&whole)),
+            unit(&self.image_proj.forward(&regions)),
+        )
     }
 
     /// The two table rows of each CLIP BPE token of `text` (its start and end tokens included).
@@ -208,8 +231,7 @@ impl Zclip {
         let v = self.tokens.forward(&ids) * &mask;
         let bag = v.sum_dim_intlist(&[1i64][..], false, Kind::Float)
             / mask.sum_dim_intlist(&[1i64][..], false, Kind::Float);
-        let e = self.text.forward(&bag);
-        &e / e.norm_scalaropt_dim(2, [1], true).clamp_min(1e-6)
+        unit(&self.text.forward(&bag))
     }
 }
 
@@ -268,6 +290,35 @@ mod tests {
         let pos = Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]).view([2, 4]);
         let l = contrastive_loss(&images, &texts, &pos, &Tensor::from(100.0f32));
         assert!((l.double_value(&[]) - 2f64.ln() / 2.0).abs() < 1e-4, "{l}");
+    }
+
+    #[test]
+    fn regions_pool_the_feature_map_and_the_whole_is_the_image_embedding() {
+        tch::manual_seed(3);
+        let vs = nn::VarStore::new(Device::Cpu);
+        // 48 px in: a 3×3 feature map, so each of the 3×3 regions is one cell.
+        let m = Zclip::new(
+            &vs.root(),
+            ZclipConfig {
+                image_size: 48,
+                ..tiny()
+            },
+        );
+        let x = Tensor::rand([1, 3, 48, 48], (Kind::Float, Device::Cpu));
+        let (whole, regions) = m.encode_image_regions(&x, 3);
+        assert_eq!(regions.size(), [9, 64]);
+        let max_diff = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]);
+        assert!(max_diff(&whole, &m.encode_images(&x)) < 1e-5);
+        let map = m.image.forward(&x);
+        assert_eq!(map.size(), [1, 64, 3, 3]);
+        for (i, (y, xx)) in (0..3).flat_map(|y| (0..3).map(move |x| (y, x))).enumerate() {
+            let cell = map.select(2, y).select(2, xx);
+            let want = unit(&m.image_proj.forward(&cell));
+            assert!(
+                max_diff(&regions.get(i as i64).unsqueeze(0), &want) < 1e-5,
+                "region {i}"
+            );
+        }
     }
 
     #[test]

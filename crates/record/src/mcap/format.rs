@@ -102,6 +102,7 @@ const EPISODE_SCHEMA_HEAD: &str = r#"{
     "agent": {"type": "string"},
     "checkpoint": {"type": ["string", "null"]},
     "goal_encoder": {"type": ["string", "null"]},
+    "privileged": {"type": ["boolean", "null"]},
     "config": {"type": "string"},
     "seed": {"type": "integer"},
     "start_position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},

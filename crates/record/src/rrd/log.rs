@@ -11,12 +11,18 @@ use crate::schema::{
 /// The recording name: what the viewer's recording list shows.
 pub fn recording_name(ep: &EpisodeRecord) -> String {
     format!(
-        "{} · ep {} · {} · {} (spl {:.2})",
+        "{} · ep {} · {} · {} (spl {:.2}){}",
         ep.start.scene_id,
         ep.start.episode_id,
         ep.start.goal,
         ep.outcome.outcome.map_or("", zson_sim::task::Outcome::name),
-        ep.outcome.spl
+        ep.outcome.spl,
+        // The viewer's recording list says which runs read ground truth.
+        if ep.start.privileged == Some(true) {
+            " · privileged"
+        } else {
+            ""
+        }
     )
 }
 

@@ -48,6 +48,8 @@ pub struct EpisodeRow {
     pub checkpoint: Option<String>,
     /// The goal encoder.
     pub goal_encoder: Option<String>,
+    /// Whether any input came from ground truth (`None`: unknown).
+    pub privileged: Option<bool>,
     /// Agent configuration.
     pub config: String,
     /// Run seed.
@@ -72,6 +74,7 @@ impl EpisodeRow {
             agent: s.agent.clone(),
             checkpoint: s.checkpoint.clone(),
             goal_encoder: s.goal_encoder.clone(),
+            privileged: s.privileged,
             config: s.config.clone(),
             seed: s.seed,
             geodesic_distance: s.geodesic_distance,
@@ -128,7 +131,7 @@ impl TableError {
 }
 
 /// The table's columns, in order.
-pub const COLUMNS: [&str; 22] = [
+pub const COLUMNS: [&str; 23] = [
     "run_index",
     "scene_id",
     "episode_id",
@@ -138,6 +141,7 @@ pub const COLUMNS: [&str; 22] = [
     "agent",
     "checkpoint",
     "goal_encoder",
+    "privileged",
     "config",
     "seed",
     "geodesic_distance",
@@ -170,6 +174,10 @@ pub fn to_frame(rows: &[EpisodeRow]) -> PolarsResult<DataFrame> {
         Column::new("agent".into(), s(|r| r.agent.clone())),
         Column::new("checkpoint".into(), o(|r| r.checkpoint.clone())),
         Column::new("goal_encoder".into(), o(|r| r.goal_encoder.clone())),
+        Column::new(
+            "privileged".into(),
+            rows.iter().map(|r| r.privileged).collect::<Vec<_>>(),
+        ),
         Column::new("config".into(), s(|r| r.config.clone())),
         Column::new(
             "seed".into(),
@@ -243,6 +251,11 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
         text("goal_encoder")?,
         text("config")?,
     );
+    // Tables written before the column was added read as unknown.
+    let privileged: Vec<Option<bool>> = match df.column("privileged") {
+        Ok(c) => c.bool()?.iter().collect(),
+        Err(_) => vec![None; df.height()],
+    };
     let seed = u64s("seed")?;
     let geo = f32s("geodesic_distance")?;
     // Each metric's column, read as f64 (exact for its f32 or u32 values; a null is NaN).
@@ -285,6 +298,7 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRow>> {
             agent: get(&agent, i),
             checkpoint: checkpoint[i].clone(),
             goal_encoder: encoder[i].clone(),
+            privileged: privileged[i],
             config: get(&config, i),
             seed: seed[i],
             geodesic_distance: geo[i],
@@ -327,7 +341,7 @@ mod tests {
     #[test]
     fn the_metric_columns_are_the_metrics_in_order() {
         let names: Vec<&str> = Metric::ALL.iter().map(|m| m.name()).collect();
-        assert_eq!(&COLUMNS[12..21], names.as_slice());
+        assert_eq!(&COLUMNS[13..22], names.as_slice());
         let df = to_frame(&[EpisodeRow::of(&fixture::episode("s", 1, 3), 0)]).unwrap();
         let cols: Vec<&str> = df.get_column_names().iter().map(|c| c.as_str()).collect();
         assert_eq!(cols, COLUMNS);
