@@ -6,7 +6,8 @@
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use zson_agent::encoder::{GoalEncoder, View};
+use zson_agent::encoder::{GoalEncoder, View, normalize};
+use zson_agent::zclip::captions::category_prompts;
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::episodes::{category_text, view_points};
@@ -66,4 +67,25 @@ pub fn alignment_set(
         }
     }
     Ok((texts, images))
+}
+
+/// `texts` with each category's embedding replaced by the unit mean of its prompt templates'
+/// embeddings (`zclip::captions::category_prompts`: "a chair", "a chair in a room", ...), CLIP's
+/// prompt ensembling for zero-shot classification.
+pub fn prompt_ensemble(encoder: &dyn GoalEncoder, texts: &Labelled) -> Result<Labelled> {
+    texts
+        .iter()
+        .map(|(name, _)| {
+            let c = Category::from_name(name)
+                .with_context(|| format!("{name}: not a goal category"))?;
+            let mut mean = vec![0f32; encoder.dim()];
+            for prompt in category_prompts(c) {
+                for (m, v) in mean.iter_mut().zip(encoder.embed_text(&prompt)?) {
+                    *m += v;
+                }
+            }
+            normalize(&mut mean);
+            Ok((name.clone(), mean))
+        })
+        .collect()
 }

@@ -766,6 +766,24 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         / n as f64;
     assert!((diag - a["matched"].as_f64().unwrap()).abs() < 1e-5);
     assert!(a["matched"].as_f64().unwrap() > a["unmatched"].as_f64().unwrap());
+    assert_eq!(c["encoder"], "zclip", "the default encoder");
+    // With prompt ensembling the same views meet other text embeddings.
+    let o = run(
+        analyze,
+        &[
+            "clip",
+            "--houses",
+            "2",
+            "--prompts",
+            "ensemble",
+            "--format",
+            "json",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(e["alignment"]["categories"], a["categories"]);
+    assert_ne!(e["alignment"]["matched"], a["matched"]);
     let eps = c["episodes"].as_array().unwrap();
     assert_eq!(eps.len(), 4, "every episode records its similarity");
     for e in eps {
@@ -929,6 +947,7 @@ fn analyze_summarises_an_eval_run_with_intervals() {
             "--format xml",
         ),
         (vec!["clip", "--config", "C"], "--config C"),
+        (vec!["clip", "--prompts", "fancy"], "--prompts fancy"),
         (
             vec!["clip", "--goal-encoder", "clip:/no/such.pt"],
             "/no/such.pt",

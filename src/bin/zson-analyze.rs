@@ -73,8 +73,9 @@ enum Command {
         /// .mcap recordings for the per-episode part (optional).
         #[arg(value_name = "FILE.mcap")]
         files: Vec<PathBuf>,
-        /// Goal encoder: concept, zclip, clip:PATH or zclip:PATH.
-        #[arg(long, default_value = "concept")]
+        /// Goal encoder: zclip (the shipped checkpoint), zclip:PATH, clip:PATH or concept
+        /// (privileged: built from semantic labels).
+        #[arg(long, default_value = zson::eval::DEFAULT_GOAL_ENCODER)]
         goal_encoder: String,
         /// Validation houses to take object views from (of 20).
         #[arg(long, default_value_t = 20)]
@@ -85,6 +86,10 @@ enum Command {
         /// Categories: hm3d (6), mp3d (21) or all (25).
         #[arg(long, default_value = "mp3d")]
         categories: String,
+        /// Each category's text: name (as an ObjectNav goal gives it) or ensemble (the mean
+        /// embedding of prompt templates, as CLIP's zero-shot classification averages them).
+        #[arg(long, default_value = "name")]
+        prompts: String,
         /// Output: table or json.
         #[arg(long, default_value = "table")]
         format: String,
@@ -103,8 +108,9 @@ enum Command {
         /// Run labels, one per file (default: the file's folder, or its name).
         #[arg(long, value_name = "LABEL")]
         label: Vec<String>,
-        /// Goal encoder of the similarity heatmap: concept, clip:PATH or none (no heatmap).
-        #[arg(long, default_value = "concept")]
+        /// Goal encoder of the similarity heatmap: zclip, zclip:PATH, clip:PATH, concept or none
+        /// (no heatmap).
+        #[arg(long, default_value = zson::eval::DEFAULT_GOAL_ENCODER)]
         goal_encoder: String,
         /// Seed of the bootstrap.
         #[arg(long, default_value_t = 0)]
@@ -227,10 +233,14 @@ fn run(args: Args) -> Result<()> {
             houses,
             config,
             categories: cats,
+            prompts,
             format,
         } => {
             if format != "table" && format != "json" {
                 bail!("--format {format}: expected table or json");
+            }
+            if prompts != "name" && prompts != "ensemble" {
+                bail!("--prompts {prompts}: expected name or ensemble");
             }
             let config = AgentConfig::preset(&config)
                 .with_context(|| format!("--config {config}: expected A or B"))?;
@@ -239,13 +249,16 @@ fn run(args: Args) -> Result<()> {
             }
             let enc = registry::encoder(&goal_encoder)
                 .with_context(|| format!("--goal-encoder {goal_encoder}"))?;
-            let (texts, images) = alignment_set(
+            let (mut texts, images) = alignment_set(
                 enc.as_ref(),
                 &config,
                 Split::Val,
                 houses,
                 &categories(&cats)?,
             )?;
+            if prompts == "ensemble" {
+                texts = zson::diagnostics::prompt_ensemble(enc.as_ref(), &texts)?;
+            }
             let a = alignment(&texts, &images).map_err(|e| anyhow::anyhow!("{e}"))?;
             let mut per_episode = Vec::new();
             for_each_episode(&files, false, |_, ep| {
@@ -262,7 +275,7 @@ fn run(args: Args) -> Result<()> {
                 println!(
                     "{}",
                     serde_json::to_string_pretty(&serde_json::json!({
-                        "encoder": enc.name(), "alignment": a, "episodes": per_episode,
+                        "encoder": enc.name(), "prompts": prompts, "alignment": a, "episodes": per_episode,
                     }))?
                 );
             } else {
