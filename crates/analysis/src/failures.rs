@@ -1,23 +1,31 @@
 //! The failure taxonomy: every failed episode gets one primary mode by the rules below, applied
-//! in order to its step records (so it works on any recording in zson's schema), and secondary
-//! flags for the other behaviours it shows.
+//! in order to its step records (so it works on any recording in zson's schema, ObjectNav and
+//! ImageNav), and secondary flags for the other behaviours it shows.
 //!
+//! "Seen" reads each step's `goal_visible`. ObjectNav: the goal covers at least [`SEEN_FRACTION`]
+//! of the view. ImageNav: the view shows at least [`SEEN_OVERLAP`] of the goal view's objects
+//! (`zson_sim::task::image_goal_overlap`). An ImageNav episode fails unless it has angle success
+//! (stopped within 1 m *and* facing within 25° of the goal heading), so rule 0 applies to it.
+//!
+//! 0. `angle_failure` (ImageNav): it stopped within the success distance, facing wrong.
 //! 1. `stop_failure`: the agent was inside the success area at some step but the episode failed.
-//! 2. `wrong_room`: the goal names a room ("kitchen sink"), and the agent called STOP within
-//!    [`CONFUSION_RADIUS`] of an instance of the category in another room.
-//! 3. `stop_too_far`: it called STOP outside the area after the goal was seen (the paper's
+//! 2. `wrong_room` (ObjectNav): the goal names a room ("kitchen sink"), and the agent called STOP
+//!    within [`CONFUSION_RADIUS`] of an instance of the category in another room.
+//! 3. `stop_short` (ImageNav): it called STOP outside the success distance but within
+//!    [`STOP_SHORT_DISTANCE`] of the goal.
+//! 4. `stop_too_far`: it called STOP outside the area after the goal was seen (the paper's
 //!    "stopping short").
-//! 4. `misidentification`: it called STOP without ever seeing the goal; the category of the
-//!    nearest other object within [`CONFUSION_RADIUS`] of where it stopped is recorded as the
-//!    confusion (dresser → cabinet).
-//! 5. `stuck`: it hit the step limit after a run of at least [`STUCK_RUN`] collisions without
+//! 5. `misidentification`: it called STOP without ever seeing the goal (ObjectNav: the category
+//!    of the nearest other object within [`CONFUSION_RADIUS`] of where it stopped is recorded as
+//!    the confusion, dresser → cabinet; ImageNav: it took another view for the goal's).
+//! 6. `stuck`: it hit the step limit after a run of at least [`STUCK_RUN`] collisions without
 //!    getting nearer.
-//! 6. `looping`: it hit the step limit with at least [`LOOP_SHARE`] of its steps back within
+//! 7. `looping`: it hit the step limit with at least [`LOOP_SHARE`] of its steps back within
 //!    [`LOOP_RADIUS`] of where it had been [`LOOP_GAP`] or more steps before.
-//! 7. `recognition_failure`: it saw the goal but never got [`APPROACH`] nearer than where it first
+//! 8. `recognition_failure`: it saw the goal but never got [`APPROACH`] nearer than where it first
 //!    saw it.
-//! 8. `no_stop`: it saw the goal and approached it but never called STOP.
-//! 9. `exploration`: it never saw the goal and never stopped.
+//! 9. `no_stop`: it saw the goal and approached it but never called STOP.
+//! 10. `exploration`: it never saw the goal and never stopped.
 
 use std::collections::BTreeMap;
 
@@ -28,6 +36,12 @@ use zson_sim::task::Outcome;
 /// The goal counts as seen once it covers this share of the view (1%: a few objects' worth of
 /// pixels at 128×128, well above single stray pixels at a doorway's edge).
 pub const SEEN_FRACTION: f32 = 0.01;
+/// An image goal counts as seen once the view shows half of the goal view's objects (by the
+/// share of the view each covers there).
+pub const SEEN_OVERLAP: f32 = 0.5;
+/// ImageNav: a STOP this near the goal, outside the success distance, is stopping short, metres
+/// (twice the success distance).
+pub const STOP_SHORT_DISTANCE: f32 = 2.0;
 /// Collisions in a row, without progress, that make an episode `stuck` (8 steps is two metres
 /// of attempted motion).
 pub const STUCK_RUN: usize = 8;
@@ -50,10 +64,14 @@ pub const CONFUSION_RADIUS: f32 = 2.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
+    /// ImageNav: stopped within the success distance, facing wrong.
+    AngleFailure,
     /// Was inside the success area, failed anyway.
     StopFailure,
     /// Stopped at an instance of the category in another room than the goal names.
     WrongRoom,
+    /// ImageNav: stopped outside the success distance, within [`STOP_SHORT_DISTANCE`].
+    StopShort,
     /// Stopped outside the area after seeing the goal.
     StopTooFar,
     /// Stopped without ever seeing the goal.
@@ -74,8 +92,10 @@ impl Mode {
     /// The mode's name, as tables print it.
     pub fn name(self) -> &'static str {
         match self {
+            Mode::AngleFailure => "angle_failure",
             Mode::StopFailure => "stop_failure",
             Mode::WrongRoom => "wrong_room",
+            Mode::StopShort => "stop_short",
             Mode::StopTooFar => "stop_too_far",
             Mode::Misidentification => "misidentification",
             Mode::Stuck => "stuck",
@@ -181,20 +201,27 @@ fn looping(steps: &[StepRecord]) -> bool {
     revisits as f32 >= LOOP_SHARE * steps.len() as f32
 }
 
-/// Classifies an episode; `None` when it succeeded.
+/// Classifies an episode; `None` when it succeeded (ImageNav: with angle success).
 pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
-    if ep.outcome.success > 0.5 {
+    let image = ep.start.task == "imagenav";
+    let succeeded = if image {
+        ep.outcome.angle_success > 0.5
+    } else {
+        ep.outcome.success > 0.5
+    };
+    if succeeded {
         return None;
     }
     let steps = &ep.steps;
     let radius = success_radius(&ep.start.task);
+    let seen_at = if image { SEEN_OVERLAP } else { SEEN_FRACTION };
     let closest = steps
         .iter()
         .map(|s| s.distance_to_goal)
         .fold(f32::INFINITY, f32::min);
     let first_seen = steps
         .iter()
-        .position(|s| s.goal_visible.unwrap_or(0.0) >= SEEN_FRACTION);
+        .position(|s| s.goal_visible.unwrap_or(0.0) >= seen_at);
     let seen = first_seen.is_some();
     let approached = first_seen.is_some_and(|i| {
         let at_sight = steps[i].distance_to_goal;
@@ -206,8 +233,9 @@ pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
     let (is_stuck, is_looping) = (stuck(steps), looping(steps));
     let category = ep.start.goal_category.as_deref().unwrap_or("");
     let stop_at = steps.last().map(|s| (s.position[0], s.position[2]));
+    // An image goal names no category to confuse.
     let confusion = stop_at
-        .filter(|_| stopped)
+        .filter(|_| stopped && !image)
         .and_then(|at| nearest_object(ep, at, |l| l != category))
         .map(|(l, _)| l);
     let wrong_room = stopped
@@ -216,10 +244,15 @@ pub fn classify(ep: &EpisodeRecord) -> Option<Failure> {
             stop_room != Some(goal_room.as_str())
                 && stop_at.is_some_and(|at| nearest_object(ep, at, |l| l == category).is_some())
         });
-    let mode = if closest <= radius {
+    let stop_distance = steps.last().map_or(f32::INFINITY, |s| s.distance_to_goal);
+    let mode = if image && ep.outcome.success > 0.5 {
+        Mode::AngleFailure
+    } else if closest <= radius {
         Mode::StopFailure
     } else if wrong_room {
         Mode::WrongRoom
+    } else if image && stopped && stop_distance <= STOP_SHORT_DISTANCE {
+        Mode::StopShort
     } else if stopped && seen {
         Mode::StopTooFar
     } else if stopped {
@@ -469,6 +502,74 @@ mod tests {
         );
     }
 
+    /// An ImageNav episode: distances to the goal pose, `goal_visible` the goal view's overlap.
+    fn image_episode(steps: Vec<StepRecord>, outcome: &str) -> EpisodeRecord {
+        let mut ep = episode(steps, outcome);
+        ep.start.task = "imagenav".into();
+        ep.start.goal = "image goal".into();
+        ep.start.goal_category = None;
+        ep
+    }
+
+    /// `walk` with the goal view's overlap `overlap` from step `seen_at`.
+    fn image_walk(
+        n: u32,
+        d0: f32,
+        gain: f32,
+        seen_at: Option<u32>,
+        overlap: f32,
+    ) -> Vec<StepRecord> {
+        let mut s = walk(n, d0, gain, seen_at);
+        for st in &mut s {
+            st.goal_visible = st.goal_visible.map(|v| if v > 0.0 { overlap } else { 0.0 });
+        }
+        s
+    }
+
+    #[test]
+    fn each_imagenav_rule_on_hand_built_steps() {
+        let m = |ep: EpisodeRecord| mode(&ep);
+        // Stopped 0.6 m from the goal (a success by distance) but facing wrong.
+        let mut ep = image_episode(image_walk(10, 3.0, 0.27, Some(2), 0.9), "success");
+        ep.outcome.success = 1.0;
+        assert_eq!(m(ep.clone()), Mode::AngleFailure);
+        ep.outcome.angle_success = 1.0;
+        assert!(classify(&ep).is_none(), "angle success is success");
+        // Came within 1 m, then stopped 3 m away.
+        let mut s = image_walk(10, 2.0, 0.12, Some(1), 0.9);
+        s.push(step(10, 3.0, 3.0, 0.1, false));
+        assert_eq!(m(image_episode(s, "stopped_outside")), Mode::StopFailure);
+        // Stopped 1.5 m short, whether or not it saw the goal's view.
+        for seen in [Some(2), None] {
+            let s = image_walk(10, 3.0, 0.15, seen, 0.8);
+            assert_eq!(m(image_episode(s, "stopped_outside")), Mode::StopShort);
+        }
+        // Stopped 4 m away after seeing the goal view: too far; a glimpse (overlap 0.3) is not
+        // seeing it, so the same stop is a misidentification.
+        let far = |overlap| {
+            image_episode(
+                image_walk(10, 6.0, 0.2, Some(3), overlap),
+                "stopped_outside",
+            )
+        };
+        assert_eq!(m(far(0.7)), Mode::StopTooFar);
+        assert_eq!(m(far(0.3)), Mode::Misidentification);
+        assert_eq!(classify(&far(0.3)).unwrap().confusion, None);
+        // The step-limit modes read the same signal.
+        let s: Vec<_> = (0..30)
+            .map(|k| step(k, 1.0, 4.0, 0.0, (5..15).contains(&k)))
+            .collect();
+        assert_eq!(m(image_episode(s, "step_limit")), Mode::Stuck);
+        assert_eq!(m(image_episode(shuttle(), "step_limit")), Mode::Looping);
+        let limit = |gain, seen| image_episode(image_walk(40, 4.0, gain, seen, 0.6), "step_limit");
+        assert_eq!(m(limit(0.0, Some(5))), Mode::RecognitionFailure);
+        assert_eq!(m(limit(0.05, Some(5))), Mode::NoStop);
+        assert_eq!(m(limit(0.0, None)), Mode::Exploration);
+        // The ImageNav-only modes never apply to ObjectNav: 1.5 m short is too far there.
+        let s = walk(10, 3.0, 0.15, Some(2));
+        assert_eq!(mode(&episode(s, "stopped_outside")), Mode::StopTooFar);
+    }
+
     #[test]
     fn successes_are_not_failures_and_flags_stack() {
         let mut ok = episode(walk(5, 1.0, 0.25, Some(0)), "success");
@@ -548,23 +649,25 @@ mod tests {
                 0.35,
                 [None; 2],
             ),
-            // 3.0 − 0.1·9 = 2.1 m, seen from step 3.
+            // 3.0 − 0.1·9 = 2.1 m, seen from step 3 (covering 5% of the view: an object seen, an
+            // image goal's view not, which takes half its objects).
             (
                 "far stop",
                 episode(walk(10, 3.0, 0.1, Some(3)), "stopped_outside"),
                 StopTooFar,
-                StopTooFar,
+                Misidentification,
                 2.1,
                 [None; 2],
             ),
-            // Never seen: the nearest other object; ObjectNav leaves out the goal's category.
+            // Never seen: the nearest other object; ObjectNav leaves out the goal's category, an
+            // image goal names none.
             (
                 "blind stop",
                 beside_bed.clone(),
                 Misidentification,
                 Misidentification,
                 2.1,
-                [Some("dresser"), Some("bed")],
+                [Some("dresser"), None],
             ),
             // Beside a bed, in the hallway, for "bedroom bed".
             (
@@ -573,7 +676,7 @@ mod tests {
                 WrongRoom,
                 Misidentification,
                 2.1,
-                [Some("dresser"), Some("bed")],
+                [Some("dresser"), None],
             ),
             // Ten collisions in a row (steps 5–14) at 4 m, no nearer.
             (
@@ -599,7 +702,7 @@ mod tests {
                 "stares",
                 episode(walk(40, 4.0, 0.0, Some(5)), "step_limit"),
                 RecognitionFailure,
-                RecognitionFailure,
+                Exploration,
                 4.0,
                 [None; 2],
             ),
@@ -608,7 +711,7 @@ mod tests {
                 "no stop",
                 episode(walk(40, 4.0, 0.05, Some(5)), "step_limit"),
                 NoStop,
-                NoStop,
+                Exploration,
                 2.05,
                 [None; 2],
             ),

@@ -373,7 +373,9 @@ step_fields! {
     /// The action hit an obstacle.
     #[serde(default)]
     collided: bool, r#"{"type": "boolean"}"#, optional, drawn;
-    /// Fraction of the image showing the goal.
+    /// How much of the goal the view shows: ObjectNav, the fraction of the image showing a goal
+    /// instance; ImageNav, the share of the goal view's objects in sight
+    /// (`zson_sim::task::image_goal_overlap`).
     #[serde(default)]
     goal_visible: Option<f32>, r#"{"type": ["number", "null"]}"#, optional, series;
     /// The room the agent is in.

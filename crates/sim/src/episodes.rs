@@ -431,6 +431,46 @@ mod tests {
     }
 
     #[test]
+    fn an_image_goal_is_visible_as_the_share_of_its_views_objects_in_sight() {
+        use crate::render::Outputs;
+        use crate::task::{Goal, image_goal_overlap};
+        // The overlap itself: each object counted up to the goal view's share of it.
+        let goal = [(3u16, 0.2f32), (5, 0.1), (9, 0.1)];
+        assert_eq!(image_goal_overlap(&goal, &goal), 1.0);
+        assert_eq!(image_goal_overlap(&goal, &[(4, 0.5)]), 0.0);
+        let half = image_goal_overlap(&goal, &[(3, 0.5), (7, 0.3)]);
+        assert!((half - 0.5).abs() < 1e-6, "{half}");
+        let part = image_goal_overlap(&goal, &[(5, 0.05), (9, 0.4)]);
+        assert!((part - 0.375).abs() < 1e-6, "{part}");
+        assert_eq!(image_goal_overlap(&[], &goal), 0.0);
+        // In an episode that starts on its goal pose, the view is the goal view; turned away,
+        // it shows less of it.
+        let geo = scene(0);
+        let mut env = Env::new(geo.clone(), AgentConfig::A, Some(Outputs::SEMANTIC));
+        let mut checked = 0;
+        for mut ep in imagenav_episodes(&geo, env.nav(), 8, 3, 1.5, 5.0) {
+            let Goal::Image { position, heading } = ep.goal else {
+                unreachable!()
+            };
+            (ep.start_position, ep.start_heading) = (position, heading);
+            env.reset(&ep).unwrap();
+            env.step(Action::TurnLeft).unwrap();
+            let back = env.step(Action::TurnRight).unwrap();
+            let Some(at_goal) = back.info.goal_visible else {
+                continue; // a goal view of bare walls: no object to judge by
+            };
+            assert!((at_goal - 1.0).abs() < 1e-5, "{}: {at_goal}", ep.episode_id);
+            for _ in 0..6 {
+                env.step(Action::TurnLeft).unwrap();
+            }
+            let away = env.info().unwrap().goal_visible.unwrap();
+            assert!(away < 0.5, "{}: facing away {away}", ep.episode_id);
+            checked += 1;
+        }
+        assert!(checked >= 4, "{checked} goal views with objects");
+    }
+
+    #[test]
     fn steps_end_terminated_or_truncated_with_their_outcome() {
         use crate::task::Outcome;
         let geo = scene(0);

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use crate::category::Category;
 use crate::config::AgentConfig;
 use crate::geom::{Vec2, heading_forward, wrap_angle};
-use crate::geometry::SceneGeometry;
+use crate::geometry::{SceneGeometry, SemanticKind};
 use crate::metrics;
 use crate::motion::{Action, AgentState, Collider};
 use crate::nav::{DistanceField, NavGrid};
@@ -169,10 +169,47 @@ pub struct StepInfo {
     pub path_length: f32,
     /// The room the agent is in.
     pub room: Option<RoomType>,
-    /// Fraction of the image showing a qualifying goal instance (ObjectNav, when rendering).
+    /// How much of the goal the view shows, when rendering semantic ids. ObjectNav: the
+    /// fraction of the image showing a qualifying goal instance. ImageNav: how much of the goal
+    /// view's objects the view shows ([`image_goal_overlap`]: 1 when it shows each of them as
+    /// fully as the goal view does); `None` when the goal view shows no object.
     pub goal_visible: Option<f32>,
     /// The reward's terms.
     pub reward_terms: RewardTerms,
+}
+
+/// The objects' semantic ids in `frame` and the share of the image each covers, in id order.
+pub fn object_coverage(geo: &SceneGeometry, frame: &Frame) -> Vec<(u16, f32)> {
+    frame
+        .coverage()
+        .into_iter()
+        .filter(|&(id, _)| {
+            geo.semantic_info(id)
+                .is_some_and(|i| matches!(i.kind, SemanticKind::Object(_)))
+        })
+        .collect()
+}
+
+/// How much of an image goal's objects a view shows: the histogram intersection of the two
+/// views' object coverages (each object counted up to the share the goal view gives it), over
+/// the goal view's total object share. 1 when the view shows every object of the goal view at
+/// least as fully; 0 when it shows none of them. Both lists in id order.
+pub fn image_goal_overlap(goal: &[(u16, f32)], view: &[(u16, f32)]) -> f32 {
+    let total: f32 = goal.iter().map(|(_, s)| s).sum();
+    if total <= 0.0 {
+        return 0.0;
+    }
+    let mut shared = 0.0;
+    let mut v = view.iter().peekable();
+    for &(id, g) in goal {
+        while v.next_if(|(vid, _)| *vid < id).is_some() {}
+        if let Some(&&(vid, s)) = v.peek()
+            && vid == id
+        {
+            shared += g.min(s);
+        }
+    }
+    (shared / total).min(1.0)
 }
 
 /// How an episode ended.
@@ -310,6 +347,9 @@ pub struct Env {
     goal_ids: Box<[u8; 1 << 16]>,
     /// Whether the running episode's goal has instances.
     has_goal_ids: bool,
+    /// ImageNav: the objects' semantic ids in the goal view and the share of it each covers,
+    /// in id order (empty for ObjectNav, or when the goal view shows no object).
+    goal_view_objects: Vec<(u16, f32)>,
     /// The oracle's plan for the running episode: each state and the action taken in it.
     plan: RefCell<Vec<(AgentState, Action)>>,
 }
@@ -342,6 +382,7 @@ impl Env {
             running: false,
             goal_ids: Box::new([0; 1 << 16]),
             has_goal_ids: false,
+            goal_view_objects: Vec::new(),
             plan: RefCell::new(Vec::new()),
         }
     }
@@ -414,11 +455,27 @@ impl Env {
         }
         self.goal_ids.fill(0);
         self.has_goal_ids = false;
-        if let Goal::Object(g) = &episode.goal {
-            for i in g.object_ids() {
-                self.goal_ids[usize::from(self.geo.object_semantic_id(i as usize))] = 1;
-                self.has_goal_ids = true;
+        self.goal_view_objects.clear();
+        match &episode.goal {
+            Goal::Object(g) => {
+                for i in g.object_ids() {
+                    self.goal_ids[usize::from(self.geo.object_semantic_id(i as usize))] = 1;
+                    self.has_goal_ids = true;
+                }
             }
+            Goal::Image { position, heading } if self.outputs.is_some_and(|o| o.semantic) => {
+                let mut view = Frame::default();
+                self.renderer.render(
+                    &self.geo,
+                    &self.config.camera,
+                    Vec2::from(*position),
+                    *heading,
+                    Outputs::SEMANTIC,
+                    &mut view,
+                );
+                self.goal_view_objects = object_coverage(&self.geo, &view);
+            }
+            Goal::Image { .. } => {}
         }
         self.state = AgentState {
             position: start,
@@ -477,7 +534,16 @@ impl Env {
     }
 
     fn goal_visible(&self, frame: &Frame) -> Option<f32> {
-        if frame.semantic.is_empty() || !self.has_goal_ids {
+        if frame.semantic.is_empty() {
+            return None;
+        }
+        if !self.goal_view_objects.is_empty() {
+            return Some(image_goal_overlap(
+                &self.goal_view_objects,
+                &object_coverage(&self.geo, frame),
+            ));
+        }
+        if !self.has_goal_ids {
             return None;
         }
         let n: u32 = frame
