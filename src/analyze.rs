@@ -12,6 +12,7 @@ use zson_agent::encoder::GoalEncoder;
 use zson_analysis::clip::alignment;
 use zson_analysis::failures::{Failure, classify};
 use zson_analysis::plot::{self, Bars, Heatmap, Histogram, Stacked};
+use zson_analysis::stats::Resampling;
 use zson_analysis::summary::summarize;
 use zson_analysis::triage;
 use zson_record::mcap::{McapEpisodes, ReadOptions};
@@ -90,7 +91,7 @@ fn bars_by(
     for run in &runs {
         let mask = df.column("run")?.str()?.equal(run.as_str());
         let sub = df.filter(&mask)?;
-        let s = summarize(&sub, Some(by), seed)?;
+        let s = summarize(&sub, Some(by), seed, Resampling::default())?;
         for g in s.groups.keys() {
             if !groups.contains(g) {
                 groups.push(g.clone());

@@ -632,6 +632,30 @@ fn analyze_summarises_an_eval_run_with_intervals() {
     assert!((a - b).abs() < 1e-6, "analyze {a} vs eval {b}");
     let e = &got["overall"]["spl"];
     assert!(e["lo"].as_f64().unwrap() <= e["mean"].as_f64().unwrap());
+    // Intervals resample houses by default; --intervals episode resamples episodes (this run's
+    // four episodes are in four houses, so both spread alike, from other draws).
+    assert_eq!(got["intervals"], "cluster");
+    let o = run(
+        analyze,
+        &[
+            "summary",
+            table.to_str().unwrap(),
+            "--intervals",
+            "episode",
+            "--format",
+            "json",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let ep: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(ep["intervals"], "episode");
+    assert_eq!(ep["overall"]["spl"]["mean"], e["mean"]);
+    let o = run(analyze, &["summary", table.to_str().unwrap()]);
+    assert!(
+        text(&o).contains("95% intervals: bootstrap over houses (scene_id)"),
+        "{}",
+        text(&o)
+    );
     // The MCAP gives the same episodes; a parquet and an MCAP together are two runs.
     let o = run(
         analyze,
@@ -941,6 +965,10 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         (
             vec!["summary", table.to_str().unwrap(), "--by", "colour"],
             "--by colour",
+        ),
+        (
+            vec!["summary", table.to_str().unwrap(), "--intervals", "pairs"],
+            "--intervals pairs",
         ),
         (
             vec!["summary", table.to_str().unwrap(), "--format", "xml"],

@@ -12,6 +12,7 @@ use zson::diagnostics::alignment_set;
 use zson_agent::registry;
 use zson_analysis::clip::{alignment, episode_similarity, episodes_table};
 use zson_analysis::load::{episodes, load_file};
+use zson_analysis::stats::Resampling;
 use zson_analysis::summary::{Format, GROUPS, summarize};
 use zson_record::table::EpisodeRow;
 use zson_sim::category::Category;
@@ -50,6 +51,10 @@ enum Command {
         /// Seed of the bootstrap.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// What the 95% intervals resample: cluster (whole houses, by scene_id: episodes of a
+        /// house share its layout) or episode (episodes one by one).
+        #[arg(long, default_value = "cluster")]
+        intervals: String,
         /// Write the output here instead of printing it.
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
@@ -423,6 +428,7 @@ fn run(args: Args) -> Result<()> {
             format,
             label,
             seed,
+            intervals,
             out,
         } => {
             let fmt = Format::from_name(&format).with_context(|| {
@@ -436,7 +442,9 @@ fn run(args: Args) -> Result<()> {
             if df.height() == 0 {
                 bail!("no episodes in {} file(s)", files.len());
             }
-            let s = summarize(&df, Some(&by), seed)?;
+            let resampling = Resampling::from_name(&intervals)
+                .with_context(|| format!("--intervals {intervals}: expected cluster or episode"))?;
+            let s = summarize(&df, Some(&by), seed, resampling)?;
             let text = s.render(fmt);
             match out {
                 Some(p) => {

@@ -5,6 +5,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use zson_analysis::failures::classify;
+use zson_analysis::stats::Resampling;
 use zson_analysis::summary::summarize;
 use zson_record::fixture;
 use zson_record::mcap::McapWriter;
@@ -69,7 +70,7 @@ fn bench(c: &mut Criterion) {
             .collect();
         let df = to_frame(&rows).expect("frame");
         drop(rows);
-        b.iter(|| summarize(&df, Some("goal_category"), 0).expect("summary"))
+        b.iter(|| summarize(&df, Some("goal_category"), 0, Resampling::default()).expect("summary"))
     });
 
     // 10 million step rows: 20,000 episodes of 500 steps.

@@ -88,9 +88,110 @@ pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
     }
 }
 
+/// How intervals resample a run's episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Resampling {
+    /// Whole houses (`scene_id`) with replacement ([`cluster_bootstrap`]): episodes of one house
+    /// share its layout, so they are not independent draws.
+    #[default]
+    Cluster,
+    /// Episodes one by one ([`bootstrap`]).
+    Episode,
+}
+
+impl Resampling {
+    /// Parses an `--intervals` value.
+    pub fn from_name(s: &str) -> Option<Resampling> {
+        match s {
+            "cluster" => Some(Resampling::Cluster),
+            "episode" => Some(Resampling::Episode),
+            _ => None,
+        }
+    }
+}
+
+/// The mean of `values` with the percentile 95% interval of a cluster bootstrap: `cluster[i]` is
+/// the cluster (house) of `values[i]`; each of the [`RESAMPLES`] resamples draws as many clusters
+/// as there are, with replacement, and takes the mean of all their values. With one value a
+/// cluster it is [`bootstrap`]'s resampling. Non-finite values are left out (and clusters left
+/// empty by that); no values give NaN. A resample costs one draw a cluster, whatever the rows.
+pub fn cluster_bootstrap(values: &[f64], cluster: &[u32], seed: u64) -> Estimate {
+    let mut sums: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
+    for (&v, &c) in values.iter().zip(cluster) {
+        if v.is_finite() {
+            let e = sums.entry(c).or_default();
+            e.0 += v;
+            e.1 += 1;
+        }
+    }
+    let clusters: Vec<(f64, usize)> = sums.into_values().collect();
+    let n: usize = clusters.iter().map(|c| c.1).sum();
+    if n == 0 {
+        return Estimate {
+            mean: f64::NAN,
+            lo: f64::NAN,
+            hi: f64::NAN,
+            n: 0,
+        };
+    }
+    let mean = clusters.iter().map(|c| c.0).sum::<f64>() / n as f64;
+    let k = clusters.len();
+    let mut rng = SplitMix(seed ^ 0x00C1_057E_B007);
+    let mut means: Vec<f64> = (0..RESAMPLES)
+        .map(|_| {
+            let (mut s, mut m) = (0.0, 0usize);
+            for _ in 0..k {
+                let (cs, cn) = clusters[rng.below(k)];
+                s += cs;
+                m += cn;
+            }
+            s / m as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let at = |q: f64| means[((q * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
+    Estimate {
+        mean,
+        lo: at(0.025),
+        hi: at(0.975),
+        n,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cluster_intervals_widen_with_correlated_houses_and_match_when_houses_are_single() {
+        // Ten houses of ten episodes: in half the houses every episode succeeds, in the rest
+        // none does. Episodes look like 100 coin flips; houses say there are ten.
+        let values: Vec<f64> = (0..100)
+            .map(|i| f64::from(u8::from(i / 10 % 2 == 0)))
+            .collect();
+        let houses: Vec<u32> = (0..100).map(|i| i / 10).collect();
+        let by_episode = bootstrap(&values, 5);
+        let by_house = cluster_bootstrap(&values, &houses, 5);
+        assert_eq!(by_house.mean, 0.5);
+        assert_eq!(by_house.n, 100);
+        let width = |e: &Estimate| e.hi - e.lo;
+        assert!(
+            width(&by_house) > 2.0 * width(&by_episode),
+            "{by_house:?} vs {by_episode:?}"
+        );
+        // A house's ten episodes move together: its interval is about a 10-draw mean's, ±0.3.
+        assert!(by_house.lo < 0.25 && by_house.hi > 0.75, "{by_house:?}");
+        // One episode a house: the same spread as the episode bootstrap (other draws).
+        let single: Vec<u32> = (0..100).collect();
+        let e = cluster_bootstrap(&values, &single, 5);
+        assert!(
+            (width(&e) - width(&by_episode)).abs() < 0.05,
+            "{e:?} vs {by_episode:?}"
+        );
+        assert_eq!(cluster_bootstrap(&values, &houses, 5), by_house, "seeded");
+        assert!(cluster_bootstrap(&[f64::NAN], &[0], 0).mean.is_nan());
+    }
 
     #[test]
     fn constant_values_have_no_spread_and_the_interval_holds_the_mean() {

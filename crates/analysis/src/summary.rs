@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use zson_sim::metrics::Metric;
 
-use crate::stats::{Estimate, bootstrap};
+use crate::stats::{Estimate, Resampling, bootstrap, cluster_bootstrap};
 
 /// The metrics summarised (columns of the episode table).
 pub const METRICS: [Metric; 6] = [
@@ -62,6 +62,8 @@ pub struct Row(pub BTreeMap<String, Estimate>);
 /// A whole summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
+    /// How the intervals resampled the episodes.
+    pub intervals: Resampling,
     /// All episodes.
     pub overall: Row,
     /// The grouping column, when grouped.
@@ -80,22 +82,60 @@ fn column(df: &DataFrame, name: &str) -> PolarsResult<Vec<f64>> {
         .collect())
 }
 
-fn row(values: &BTreeMap<&str, Vec<f64>>, idx: &[usize], seed: u64) -> Row {
-    Row(values
+/// Each row's house as a number (in order of first appearance), for the cluster bootstrap.
+fn houses(df: &DataFrame) -> PolarsResult<Vec<u32>> {
+    let ids = df.column("scene_id")?.cast(&DataType::String)?;
+    // Numbered in row order, so the numbers do not depend on the map's order.
+    let mut seen: std::collections::HashMap<&str, u32> = std::collections::HashMap::new();
+    Ok(ids
+        .str()?
         .iter()
-        .map(|(m, v)| {
-            let picked: Vec<f64> = idx.iter().map(|&i| v[i]).collect();
-            (m.to_string(), bootstrap(&picked, seed))
+        .map(|s| {
+            let next = seen.len() as u32;
+            *seen.entry(s.unwrap_or_default()).or_insert(next)
         })
         .collect())
 }
 
-/// Summarises the episode table `df`, grouped by `by` (one of [`GROUPS`]) when given.
-pub fn summarize(df: &DataFrame, by: Option<&str>, seed: u64) -> PolarsResult<Summary> {
+fn row(
+    values: &BTreeMap<&str, Vec<f64>>,
+    clusters: Option<&[u32]>,
+    idx: &[usize],
+    seed: u64,
+) -> Row {
+    Row(values
+        .iter()
+        .map(|(m, v)| {
+            let picked: Vec<f64> = idx.iter().map(|&i| v[i]).collect();
+            let e = match clusters {
+                Some(c) => {
+                    let of: Vec<u32> = idx.iter().map(|&i| c[i]).collect();
+                    cluster_bootstrap(&picked, &of, seed)
+                }
+                None => bootstrap(&picked, seed),
+            };
+            (m.to_string(), e)
+        })
+        .collect())
+}
+
+/// Summarises the episode table `df`, grouped by `by` (one of [`GROUPS`]) when given, with
+/// intervals resampled by `resampling` (houses need the `scene_id` column).
+pub fn summarize(
+    df: &DataFrame,
+    by: Option<&str>,
+    seed: u64,
+    resampling: Resampling,
+) -> PolarsResult<Summary> {
     let mut values = BTreeMap::new();
     for m in METRICS {
         values.insert(m.name(), column(df, m.name())?);
     }
+    let clusters = match resampling {
+        Resampling::Cluster => Some(houses(df)?),
+        Resampling::Episode => None,
+    };
+    let clusters = clusters.as_deref();
     let all: Vec<usize> = (0..df.height()).collect();
     let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     match by {
@@ -132,11 +172,12 @@ pub fn summarize(df: &DataFrame, by: Option<&str>, seed: u64) -> PolarsResult<Su
         None => {}
     }
     Ok(Summary {
-        overall: row(&values, &all, seed),
+        intervals: resampling,
+        overall: row(&values, clusters, &all, seed),
         by: by.map(str::to_string),
         groups: groups
             .into_iter()
-            .map(|(k, idx)| (k, row(&values, &idx, seed)))
+            .map(|(k, idx)| (k, row(&values, clusters, &idx, seed)))
             .collect(),
     })
 }
@@ -236,6 +277,16 @@ impl Summary {
                         s.push('\n');
                     }
                 }
+                s.push_str(match (self.intervals, md) {
+                    (Resampling::Cluster, false) => {
+                        "95% intervals: bootstrap over houses (scene_id)\n"
+                    }
+                    (Resampling::Episode, false) => "95% intervals: bootstrap over episodes\n",
+                    (Resampling::Cluster, true) => {
+                        "\n95% intervals: bootstrap over houses (`scene_id`).\n"
+                    }
+                    (Resampling::Episode, true) => "\n95% intervals: bootstrap over episodes.\n",
+                });
                 s
             }
         }
@@ -278,7 +329,7 @@ mod tests {
 
     #[test]
     fn intervals_worked_out_from_the_binomial() {
-        let s = summarize(&two_tasks(), Some("task"), 0).unwrap();
+        let s = summarize(&two_tasks(), Some("task"), 0, Resampling::Episode).unwrap();
         let (obj, img) = (&s.groups["objectnav"].0, &s.groups["imagenav"].0);
         // A resample of ObjectNav's four successes (0, 0, 0, 1) holds k ~ Binomial(4, 1/4)
         // successes: P(k = 0) = 0.32, P(k ≤ 2) = 0.949, P(k ≤ 3) = 0.996. The 2.5th percentile
@@ -318,9 +369,14 @@ mod tests {
         let rows: Vec<&str> = md
             .lines()
             .skip(2)
+            .take_while(|l| l.starts_with('|'))
             .map(|l| l.split(" | ").next().unwrap())
             .collect();
         assert_eq!(rows, ["| imagenav", "| objectnav", "| overall"]);
+        assert!(
+            md.ends_with("\n\n95% intervals: bootstrap over episodes.\n"),
+            "{md}"
+        );
         // By goal category, ImageNav's episodes (no category) form their task's group.
         let mut df = two_tasks();
         let cats: Vec<Option<&str>> = vec![
@@ -335,13 +391,13 @@ mod tests {
         ];
         df.with_column(Column::new("goal_category".into(), cats))
             .unwrap();
-        let c = summarize(&df, Some("goal_category"), 0).unwrap();
+        let c = summarize(&df, Some("goal_category"), 0, Resampling::Episode).unwrap();
         let keys: Vec<&str> = c.groups.keys().map(String::as_str).collect();
         assert_eq!(keys, ["bed", "imagenav", "sofa"]);
         assert_eq!(c.groups["imagenav"].0["success"].mean, 0.75);
         assert_eq!(c.groups["sofa"].0["success"].mean, 0.5);
         // The difficulty bins: start distances 6, 7, 4, 2 | 2, 3.5, 5.5, 1.5.
-        let d = summarize(&two_tasks(), Some("difficulty"), 0).unwrap();
+        let d = summarize(&two_tasks(), Some("difficulty"), 0, Resampling::Episode).unwrap();
         let n = |g: &str| d.groups[g].0["success"].n;
         assert_eq!(
             (
@@ -358,7 +414,7 @@ mod tests {
 
     #[test]
     fn means_by_hand_with_intervals_that_hold_them() {
-        let s = summarize(&frame(), Some("goal_category"), 0).unwrap();
+        let s = summarize(&frame(), Some("goal_category"), 0, Resampling::Episode).unwrap();
         let o = &s.overall.0;
         assert_eq!(o["success"].mean, 0.75);
         assert!((o["spl"].mean - 0.5).abs() < 1e-6);
@@ -376,7 +432,7 @@ mod tests {
         assert!(s.render(Format::Markdown).contains("| sofa | 2 |"));
         assert!(s.render(Format::Csv).contains("bed,success,2,0.5,"));
         assert!(s.render(Format::Table).contains("overall"));
-        let d = summarize(&frame(), Some("difficulty"), 0).unwrap();
+        let d = summarize(&frame(), Some("difficulty"), 0, Resampling::Episode).unwrap();
         assert_eq!(d.groups["1 easy (<3 m)"].0["success"].n, 2);
         assert_eq!(d.groups["3 hard (>=5 m)"].0["success"].mean, 0.0);
     }
