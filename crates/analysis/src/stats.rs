@@ -15,6 +15,29 @@ pub struct Estimate {
     pub n: usize,
 }
 
+impl Estimate {
+    /// The estimate of no values: NaN throughout.
+    pub const NONE: Estimate = Estimate {
+        mean: f64::NAN,
+        lo: f64::NAN,
+        hi: f64::NAN,
+        n: 0,
+    };
+
+    /// `mean` of `n` values with the percentile 95% interval of the resample means `means`.
+    fn from_resamples(mean: f64, n: usize, mut means: Vec<f64>) -> Estimate {
+        means.sort_by(f64::total_cmp);
+        let at =
+            |q: f64| means[((q * (means.len() - 1) as f64).round() as usize).min(means.len() - 1)];
+        Estimate {
+            mean,
+            lo: at(0.025),
+            hi: at(0.975),
+            n,
+        }
+    }
+}
+
 /// Bootstrap resamples per interval.
 pub const RESAMPLES: usize = 2000;
 
@@ -51,16 +74,11 @@ pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
     let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
     let n = v.len();
     if n == 0 {
-        return Estimate {
-            mean: f64::NAN,
-            lo: f64::NAN,
-            hi: f64::NAN,
-            n: 0,
-        };
+        return Estimate::NONE;
     }
     let mean = v.iter().sum::<f64>() / n as f64;
     let mut rng = SplitMix(seed ^ 0x005E_ED0F_B007);
-    let mut means: Vec<f64> = if n > LARGE_SAMPLE {
+    let means: Vec<f64> = if n > LARGE_SAMPLE {
         // The bootstrap's variance of the mean: the plug-in variance over n.
         let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;
         let se = (var / n as f64).sqrt();
@@ -78,14 +96,7 @@ pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
             .map(|_| (0..n).map(|_| v[rng.below(n)]).sum::<f64>() / n as f64)
             .collect()
     };
-    means.sort_by(f64::total_cmp);
-    let at = |q: f64| means[((q * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
-    Estimate {
-        mean,
-        lo: at(0.025),
-        hi: at(0.975),
-        n,
-    }
+    Estimate::from_resamples(mean, n, means)
 }
 
 /// How intervals resample a run's episodes.
@@ -128,17 +139,12 @@ pub fn cluster_bootstrap(values: &[f64], cluster: &[u32], seed: u64) -> Estimate
     let clusters: Vec<(f64, usize)> = sums.into_values().collect();
     let n: usize = clusters.iter().map(|c| c.1).sum();
     if n == 0 {
-        return Estimate {
-            mean: f64::NAN,
-            lo: f64::NAN,
-            hi: f64::NAN,
-            n: 0,
-        };
+        return Estimate::NONE;
     }
     let mean = clusters.iter().map(|c| c.0).sum::<f64>() / n as f64;
     let k = clusters.len();
     let mut rng = SplitMix(seed ^ 0x00C1_057E_B007);
-    let mut means: Vec<f64> = (0..RESAMPLES)
+    let means: Vec<f64> = (0..RESAMPLES)
         .map(|_| {
             let (mut s, mut m) = (0.0, 0usize);
             for _ in 0..k {
@@ -149,14 +155,7 @@ pub fn cluster_bootstrap(values: &[f64], cluster: &[u32], seed: u64) -> Estimate
             s / m as f64
         })
         .collect();
-    means.sort_by(f64::total_cmp);
-    let at = |q: f64| means[((q * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
-    Estimate {
-        mean,
-        lo: at(0.025),
-        hi: at(0.975),
-        n,
-    }
+    Estimate::from_resamples(mean, n, means)
 }
 
 #[cfg(test)]
