@@ -791,6 +791,11 @@ fn analyze_summarises_an_eval_run_with_intervals() {
     assert!((diag - a["matched"].as_f64().unwrap()).abs() < 1e-5);
     assert!(a["matched"].as_f64().unwrap() > a["unmatched"].as_f64().unwrap());
     assert_eq!(c["encoder"], "zclip", "the default encoder");
+    // The views' own ceiling: how often their category is the most visible one.
+    let v = &c["most_visible"];
+    let (top1, top5) = (v["top1"].as_f64().unwrap(), v["top5"].as_f64().unwrap());
+    assert!(v["views"].as_u64().unwrap() > 0);
+    assert!(0.0 < top1 && top1 <= top5 && top5 <= 1.0, "{v}");
     // With prompt ensembling the same views meet other text embeddings.
     let o = run(
         analyze,

@@ -265,6 +265,8 @@ fn run(args: Args) -> Result<()> {
                 texts = zson::diagnostics::prompt_ensemble(enc.as_ref(), &texts)?;
             }
             let a = alignment(&texts, &images).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let visible =
+                zson::diagnostics::most_visible(&config, Split::Val, houses, &categories(&cats)?)?;
             let mut per_episode = Vec::new();
             for_each_episode(&files, false, |_, ep| {
                 per_episode.extend(episode_similarity(&ep));
@@ -280,12 +282,21 @@ fn run(args: Args) -> Result<()> {
                 println!(
                     "{}",
                     serde_json::to_string_pretty(&serde_json::json!({
-                        "encoder": enc.name(), "prompts": prompts, "alignment": a, "episodes": per_episode,
+                        "encoder": enc.name(), "prompts": prompts, "alignment": a,
+                        "most_visible": visible, "episodes": per_episode,
                     }))?
                 );
             } else {
                 println!("goal encoder {}\n", enc.name());
                 print!("{}", a.table());
+                println!(
+                    "\nthe view's category is its most covered in {:.1}% of the {} views, among \
+                     the five most covered in {:.1}%: the image → text top-1 and top-5 of an \
+                     encoder that names the most visible object",
+                    100.0 * visible.top1,
+                    visible.views,
+                    100.0 * visible.top5
+                );
                 if !per_episode.is_empty() {
                     println!();
                     print!("{}", episodes_table(&per_episode));
