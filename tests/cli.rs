@@ -128,6 +128,91 @@ fn read_plot(svg: &Path) -> serde_json::Value {
     serde_json::from_str(&out).unwrap()
 }
 
+/// `zson-eval --seeds 3` runs the same episodes under seeds 0, 1 and 2: the seed-0 part is the
+/// plain run's, and `summary --seeds` gives each seed's means and their mean ± std.
+fn seeds_run(dir: &Path) {
+    let (plain, three) = (dir.join("plain"), dir.join("three"));
+    for (out, seeds) in [(&plain, "1"), (&three, "3")] {
+        let o = run(
+            EVAL,
+            &[
+                "--agent",
+                "random",
+                "--episodes",
+                "4",
+                "--seeds",
+                seeds,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        assert!(o.status.success(), "{}", text(&o));
+        if seeds == "3" {
+            assert!(
+                text(&o).contains("over 3 seeds (mean ± std): SR "),
+                "{}",
+                text(&o)
+            );
+        }
+    }
+    let (p, t) = (
+        zson_record::table::read_table(&plain.join("episodes.parquet")).unwrap(),
+        zson_record::table::read_table(&three.join("episodes.parquet")).unwrap(),
+    );
+    assert_eq!(t.len(), 12);
+    for (k, seed) in [0u64, 1, 2].into_iter().enumerate() {
+        let part = &t[4 * k..4 * k + 4];
+        for (a, b) in p.iter().zip(part) {
+            assert_eq!(b.seed, seed);
+            assert_eq!(b.scene_id, a.scene_id, "the same episodes");
+            let id = if seed == 0 {
+                a.episode_id.clone()
+            } else {
+                format!("{}-s{seed}", a.episode_id)
+            };
+            assert_eq!(b.episode_id, id);
+            if seed == 0 {
+                assert_eq!(b.outcome, a.outcome, "seed 0 is the plain run");
+            }
+        }
+    }
+    let table = three.join("episodes.parquet");
+    let o = run(
+        env!("CARGO_BIN_EXE_zson-analyze"),
+        &[
+            "summary",
+            table.to_str().unwrap(),
+            "--seeds",
+            "--format",
+            "json",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["seeds"]["seeds"], serde_json::json!([0, 1, 2]));
+    let steps = &v["seeds"]["metrics"]["num_steps"];
+    let per: Vec<f64> = (0..3)
+        .map(|k| {
+            t[4 * k..4 * k + 4]
+                .iter()
+                .map(|r| f64::from(r.outcome.num_steps))
+                .sum::<f64>()
+                / 4.0
+        })
+        .collect();
+    let mean = per.iter().sum::<f64>() / 3.0;
+    let std = (per.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 2.0).sqrt();
+    assert!(
+        (steps["mean"].as_f64().unwrap() - mean).abs() < 1e-9,
+        "{steps}"
+    );
+    assert!(
+        (steps["std"].as_f64().unwrap() - std).abs() < 1e-9,
+        "{steps}"
+    );
+    assert_eq!(v["intervals"], "cluster");
+}
+
 /// Every file of a run in `out` says whether its inputs were privileged: the table's column, the
 /// MCAP's `/episode` messages, and the `.rrd`'s episode/info document and recording names (read
 /// by rerun's SDK).
@@ -350,6 +435,15 @@ fn bad_flags_fail_clearly_before_any_episode() {
             "--dataset /nonexistent/x.json.gz",
         ),
         (vec!["--episodes", "0"], "--episodes 0"),
+        (vec!["--seeds", "0"], "--seeds 0"),
+        (
+            vec!["--frontier-label-margin", "0.1"],
+            "--frontier-label-margin: only --agent frontier",
+        ),
+        (
+            vec!["--agent", "frontier", "--frontier-threshold", "7"],
+            "--frontier-threshold 7",
+        ),
     ] {
         let mut a = args.clone();
         a.extend(["--out", out]);
@@ -656,6 +750,7 @@ fn analyze_summarises_an_eval_run_with_intervals() {
         "{}",
         text(&o)
     );
+    seeds_run(dir.path());
     // The MCAP gives the same episodes; a parquet and an MCAP together are two runs.
     let o = run(
         analyze,

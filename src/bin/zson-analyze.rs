@@ -55,6 +55,10 @@ enum Command {
         /// house share its layout) or episode (episodes one by one).
         #[arg(long, default_value = "cluster")]
         intervals: String,
+        /// Also each metric's mean ± std over the evaluation seeds (the table's seed column: a
+        /// zson-eval --seeds run, or runs of several seeds), as the paper reports runs.
+        #[arg(long)]
+        seeds: bool,
         /// Write the output here instead of printing it.
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
@@ -440,6 +444,7 @@ fn run(args: Args) -> Result<()> {
             label,
             seed,
             intervals,
+            seeds,
             out,
         } => {
             let fmt = Format::from_name(&format).with_context(|| {
@@ -456,7 +461,19 @@ fn run(args: Args) -> Result<()> {
             let resampling = Resampling::from_name(&intervals)
                 .with_context(|| format!("--intervals {intervals}: expected cluster or episode"))?;
             let s = summarize(&df, Some(&by), seed, resampling)?;
-            let text = s.render(fmt);
+            let mut text = s.render(fmt);
+            if seeds {
+                let o = zson_analysis::summary::over_seeds(&df)?;
+                text = match fmt {
+                    // One JSON object: the summary's, with the seeds beside it.
+                    Format::Json => {
+                        let mut v = serde_json::to_value(&s)?;
+                        v["seeds"] = serde_json::to_value(&o)?;
+                        serde_json::to_string_pretty(&v)?
+                    }
+                    _ => format!("{text}\n{}", o.render(fmt)),
+                };
+            }
             match out {
                 Some(p) => {
                     std::fs::write(&p, text).with_context(|| format!("--out {}", p.display()))?

@@ -85,6 +85,12 @@ struct Args {
     #[arg(long, default_value_t = 0)]
     seed: u64,
 
+    /// Evaluate every episode under this many seeds (--seed, --seed + 1, …; the episodes stay
+    /// --seed's), as the paper reports the mean of 3 runs; each further seed's episodes are
+    /// recorded as `<id>-s<seed>`, and the summary adds mean ± std over the seeds.
+    #[arg(long, default_value_t = 1)]
+    seeds: usize,
+
     /// Step limit per episode.
     #[arg(long, default_value_t = eval::DEFAULT_MAX_STEPS)]
     max_steps: u32,
@@ -139,6 +145,57 @@ struct Args {
     /// pandas and zson-analyze as one table), compacted into episodes.parquet at the end.
     #[arg(long, value_name = "DIR", default_value = "recordings")]
     out: PathBuf,
+}
+
+/// Each seed's overall means, and their mean ± std over the seeds (the paper's report).
+#[derive(serde::Serialize)]
+struct OverSeeds {
+    /// The seeds, in order.
+    seeds: Vec<u64>,
+    /// Each seed's overall means.
+    per_seed: Vec<zson::summary::Row>,
+    /// Mean and standard deviation over the seeds of SR, SPL and SoftSPL.
+    success: [f64; 2],
+    spl: [f64; 2],
+    soft_spl: [f64; 2],
+}
+
+impl OverSeeds {
+    fn line(&self) -> String {
+        format!(
+            "over {} seeds (mean ± std): SR {:.1} ± {:.1}%, SPL {:.3} ± {:.3}, SoftSPL {:.3} ± {:.3}",
+            self.seeds.len(),
+            100.0 * self.success[0],
+            100.0 * self.success[1],
+            self.spl[0],
+            self.spl[1],
+            self.soft_spl[0],
+            self.soft_spl[1]
+        )
+    }
+}
+
+fn over_seeds(results: &[eval::EpisodeResult]) -> OverSeeds {
+    let mut seeds: Vec<u64> = results.iter().map(|r| r.seed).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let per_seed: Vec<zson::summary::Row> = seeds
+        .iter()
+        .map(|s| {
+            zson::summary::Row::of(results.iter().filter(|r| r.seed == *s).map(|r| &r.outcome))
+        })
+        .collect();
+    let stat = |f: fn(&zson::summary::Row) -> f64| {
+        let (m, s) = zson_analysis::stats::mean_std(&per_seed.iter().map(f).collect::<Vec<_>>());
+        [m, s]
+    };
+    OverSeeds {
+        success: stat(|r| r.success),
+        spl: stat(|r| r.spl),
+        soft_spl: stat(|r| r.soft_spl),
+        seeds,
+        per_seed,
+    }
 }
 
 fn default_threads() -> usize {
@@ -316,6 +373,9 @@ fn options(a: &Args) -> Result<EvalOptions> {
     if a.threads == 0 {
         bail!("--threads 0: expected at least one thread");
     }
+    if a.seeds == 0 {
+        bail!("--seeds 0: expected at least one seed");
+    }
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     if let Some(c) = &a.checkpoint {
         if a.agent != "semnav" {
@@ -365,6 +425,7 @@ fn options(a: &Args) -> Result<EvalOptions> {
         agent: a.agent.clone(),
         config,
         seed: a.seed,
+        seeds: a.seeds,
         max_steps: a.max_steps,
         threads: a.threads,
         shard,
@@ -478,10 +539,17 @@ fn run(args: &Args) -> Result<()> {
         println!("inputs: PRIVILEGED: {}\n", privileged.join("; "));
     }
     print!("{}", summary.table());
-    let json = serde_json::json!({
+    let over_seeds = (opts.seeds > 1).then(|| over_seeds(&results));
+    if let Some(s) = &over_seeds {
+        println!("\n{}", s.line());
+    }
+    let mut json = serde_json::json!({
         "agent": opts.agent_label(), "goal_encoder": opts.goal_encoder, "privileged": privileged, "checkpoint": opts.semnav_checkpoint(), "task": opts.task.name(), "dataset": opts.dataset, "split": opts.split.name(), "config": opts.config.name,
         "seed": opts.seed, "shard": opts.shard.map(|(k, n)| format!("{k}/{n}")), "episodes": results.len(), "overall": summary.overall, "by_category": summary.by_category,
     });
+    if let Some(s) = &over_seeds {
+        json["seeds"] = serde_json::to_value(s)?;
+    }
     let tmp = summary_path.with_extension("json.tmp");
     std::fs::write(&tmp, serde_json::to_string_pretty(&json)?)
         .with_context(|| format!("writing {}", tmp.display()))?;

@@ -194,7 +194,7 @@ impl Worker<'_> {
             None => GoalSpec::Text(&text),
         };
         self.agent
-            .reset(spec, &Body::of(env), seed_for(opts.seed, &key))
+            .reset(spec, &Body::of(env), seed_for(p.seed, &key))
             .with_context(|| format!("{} ep {}", ep.scene_id, ep.episode_id))?;
         let (goal_position, goal_rotation, goal_image, goal_embedding) = match &ep.goal {
             Goal::Image { position, heading } => {
@@ -258,7 +258,7 @@ impl Worker<'_> {
             goal_encoder: encoder.map(|e| e.name()),
             privileged: Some(!opts.privileged().is_empty()),
             config: opts.config.name.into(),
-            seed: opts.seed,
+            seed: p.seed,
             start_position: obs.position,
             start_rotation: obs.rotation,
             geodesic_distance: ep.geodesic_distance,

@@ -79,6 +79,9 @@ pub struct EvalOptions {
     pub argmax: bool,
     /// `frontier`'s localisation, where not its encoder's defaults.
     pub frontier: FrontierLocalisation,
+    /// Evaluation seeds: every episode is run under `seed`, `seed + 1`, … (`--seeds`; the
+    /// episodes themselves come from `seed`).
+    pub seeds: usize,
 }
 
 impl EvalOptions {
@@ -111,6 +114,7 @@ impl EvalOptions {
             checkpoint: None,
             argmax: false,
             frontier: FrontierLocalisation::default(),
+            seeds: 1,
         }
     }
 
@@ -174,6 +178,9 @@ impl EvalOptions {
         // Only when given, so that the tables of runs without them keep their bytes.
         if let Some(d) = &self.scenes_dir {
             options.insert("scenes-dir", json!(d.display().to_string()));
+        }
+        if self.seeds > 1 {
+            options.insert("seeds", json!(self.seeds));
         }
         if let Some(t) = self.frontier.threshold {
             options.insert("frontier-threshold", json!(t));

@@ -18,6 +18,19 @@ pub struct Planned {
     pub run_index: usize,
     /// The episode.
     pub episode: Episode,
+    /// The evaluation seed its agent draws from (`--seed`, and the next ones with `--seeds`).
+    pub seed: u64,
+}
+
+/// The id an episode is recorded under when evaluated with seed `seed` of a `--seeds` run whose
+/// first seed is `first`: its own for the first seed (so that part of the run is the plain run),
+/// `<id>-s<seed>` for the others, so that every recording and row has its own key.
+pub fn seeded_id(id: &str, seed: u64, first: u64) -> String {
+    if seed == first {
+        id.to_string()
+    } else {
+        format!("{id}-s{seed}")
+    }
 }
 
 /// The episodes of a run in order (after sharding).
@@ -65,6 +78,18 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
             all.extend(eps);
         }
     }
+    // With --seeds N the episodes again under each further seed, seed by seed.
+    let first = opts.seed;
+    let all: Vec<(Episode, u64)> = (0..opts.seeds.max(1) as u64)
+        .flat_map(|k| {
+            all.iter().map(move |ep| {
+                let seed = first + k;
+                let mut ep = ep.clone();
+                ep.episode_id = seeded_id(&ep.episode_id, seed, first);
+                (ep, seed)
+            })
+        })
+        .collect();
     let n = all.len();
     let (lo, hi) = match opts.shard {
         Some((k, of)) => (k * n / of, (k + 1) * n / of),
@@ -75,7 +100,11 @@ pub fn plan(opts: &EvalOptions) -> Result<Vec<Planned>> {
         .enumerate()
         .skip(lo)
         .take(hi - lo)
-        .map(|(run_index, episode)| Planned { run_index, episode })
+        .map(|(run_index, (episode, seed))| Planned {
+            run_index,
+            episode,
+            seed,
+        })
         .collect())
 }
 

@@ -109,7 +109,7 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
             && row.episode_id == p.episode.episode_id
             && row.agent == opts.agent_label()
             && row.config == opts.config.name
-            && row.seed == opts.seed;
+            && row.seed == p.seed;
         if !same {
             bail!(
                 "--resume: {} was written by a different run (episode {} of {}, agent {}, configuration {}, seed {}); \
@@ -167,6 +167,7 @@ pub fn resume(opts: &EvalOptions, plan: &[Planned]) -> Result<RunSinks> {
         .map(|r| EpisodeResult {
             run_index: r.run_index as usize,
             category: r.goal_category.clone().unwrap_or_else(|| r.task.clone()),
+            seed: r.seed,
             outcome: r.outcome.clone(),
         })
         .collect();

@@ -190,6 +190,7 @@ pub fn run_planned(
                 results.push(EpisodeResult {
                     run_index: plan[expect].run_index,
                     category: category_of(&ep),
+                    seed: plan[expect].seed,
                     outcome: ep.outcome.clone(),
                 });
                 expect += 1;

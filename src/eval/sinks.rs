@@ -208,6 +208,8 @@ pub struct EpisodeResult {
     pub run_index: usize,
     /// Its goal category (for grouping).
     pub category: String,
+    /// Its evaluation seed.
+    pub seed: u64,
     /// Its outcome.
     pub outcome: EpisodeOutcome,
 }

@@ -99,6 +99,21 @@ pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
     Estimate::from_resamples(mean, n, means)
 }
 
+/// The mean and the sample standard deviation (n − 1) of `values`, as papers report runs over
+/// seeds; the deviation is 0 for one value and both are NaN for none.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n == 1 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1) as f64;
+    (mean, var.sqrt())
+}
+
 /// How intervals resample a run's episodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]

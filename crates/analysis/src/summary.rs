@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use zson_sim::metrics::Metric;
 
-use crate::stats::{Estimate, Resampling, bootstrap, cluster_bootstrap};
+use crate::stats::{Estimate, Resampling, bootstrap, cluster_bootstrap, mean_std};
 
 /// The metrics summarised (columns of the episode table).
 pub const METRICS: [Metric; 6] = [
@@ -180,6 +180,111 @@ pub fn summarize(
             .map(|(k, idx)| (k, row(&values, clusters, &idx, seed)))
             .collect(),
     })
+}
+
+/// A metric over evaluation seeds: its mean for each seed, and their mean and standard deviation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeedStat {
+    /// Mean over the seeds of the seeds' means.
+    pub mean: f64,
+    /// Their sample standard deviation.
+    pub std: f64,
+    /// Each seed's mean, in seed order.
+    pub per_seed: Vec<f64>,
+}
+
+/// Every metric of [`METRICS`] over the evaluation seeds of a run (the table's `seed` column),
+/// as the paper reports the mean of 3 runs over the same episodes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OverSeeds {
+    /// The seeds, in order.
+    pub seeds: Vec<u64>,
+    /// Each metric's statistics, by name.
+    pub metrics: BTreeMap<String, SeedStat>,
+}
+
+/// [`OverSeeds`] of the episode table `df`.
+pub fn over_seeds(df: &DataFrame) -> PolarsResult<OverSeeds> {
+    let seed = df.column("seed")?.cast(&DataType::UInt64)?;
+    let seed: Vec<u64> = seed.u64()?.iter().map(|s| s.unwrap_or(0)).collect();
+    let mut seeds = seed.clone();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let mut metrics = BTreeMap::new();
+    for m in METRICS {
+        let v = column(df, m.name())?;
+        let per_seed: Vec<f64> = seeds
+            .iter()
+            .map(|s| {
+                let of: Vec<f64> = v
+                    .iter()
+                    .zip(&seed)
+                    .filter(|&(x, k)| k == s && x.is_finite())
+                    .map(|(x, _)| *x)
+                    .collect();
+                of.iter().sum::<f64>() / of.len().max(1) as f64
+            })
+            .collect();
+        let (mean, std) = mean_std(&per_seed);
+        metrics.insert(
+            m.name().to_string(),
+            SeedStat {
+                mean,
+                std,
+                per_seed,
+            },
+        );
+    }
+    Ok(OverSeeds { seeds, metrics })
+}
+
+impl OverSeeds {
+    /// The statistics in `format` (JSON: the object itself).
+    pub fn render(&self, format: Format) -> String {
+        let stat = |m: Metric| self.metrics.get(m.name());
+        let cell = |m: Metric| {
+            stat(m).map_or("-".into(), |s| {
+                let (k, d) = if m.is_rate() { (100.0, 1) } else { (1.0, 3) };
+                format!("{:.d$} ± {:.d$}", s.mean * k, s.std * k, d = d)
+            })
+        };
+        let seeds: Vec<String> = self.seeds.iter().map(u64::to_string).collect();
+        match format {
+            Format::Json => serde_json::to_string_pretty(self).unwrap_or_default(),
+            Format::Csv => {
+                let mut s = String::from("metric,seeds,mean,std\n");
+                for (m, st) in &self.metrics {
+                    s.push_str(&format!("{m},{},{},{}\n", seeds.join(" "), st.mean, st.std));
+                }
+                s
+            }
+            Format::Table | Format::Markdown => {
+                let md = format == Format::Markdown;
+                let cols = METRICS.map(Metric::label);
+                let cells: Vec<String> = METRICS.iter().map(|&m| cell(m)).collect();
+                let head = format!("over {} seeds ({})", self.seeds.len(), seeds.join(", "));
+                if md {
+                    format!(
+                        "| seeds | {} |\n|---|{}\n| {head} | {} |\n",
+                        cols.join(" | "),
+                        "---|".repeat(cols.len()),
+                        cells.join(" | ")
+                    )
+                } else {
+                    let mut s = format!("{:<24}", "mean ± std");
+                    for c in cols {
+                        s.push_str(&format!(" {c:>16}"));
+                    }
+                    s.push_str(&format!("\n{head:<24}"));
+                    for c in cells {
+                        s.push_str(&format!(" {c:>16}"));
+                    }
+                    s.push('\n');
+                    s
+                }
+            }
+        }
+    }
 }
 
 /// Output formats.
