@@ -1,14 +1,14 @@
-//! `zson-analyze compare A B`: two runs paired on `(task, scene_id, episode_id)` (an ImageNav and
-//! an ObjectNav set number their episodes alike) — each metric's mean
-//! difference (B − A) with a seeded bootstrap interval and a paired sign-flip test, and the
-//! episodes B wins and loses.
+//! `zson-analyze compare A B`: two runs paired on `(task, scene_id, episode_id, seed)` (an ImageNav
+//! and an ObjectNav set number their episodes alike, and so do runs of two `--seed`s, whose
+//! episodes differ) — each metric's mean difference (B − A) with a seeded bootstrap interval over
+//! houses and a paired sign-flip test, and the episodes B wins and loses.
 
 use std::collections::HashMap;
 
 use serde::Serialize;
 use zson_record::table::EpisodeRow;
 
-use crate::stats::{Estimate, bootstrap};
+use crate::stats::{Estimate, cluster_bootstrap};
 use crate::summary::METRICS;
 
 /// Sign-flip resamples of the paired test.
@@ -80,7 +80,14 @@ pub fn sign_flip_p(d: &[f64], seed: u64) -> f64 {
 
 /// Compares run `b` against run `a`.
 pub fn compare(a: &[EpisodeRow], b: &[EpisodeRow], seed: u64) -> Comparison {
-    let key = |r: &EpisodeRow| (r.task.clone(), r.scene_id.clone(), r.episode_id.clone());
+    let key = |r: &EpisodeRow| {
+        (
+            r.task.clone(),
+            r.scene_id.clone(),
+            r.episode_id.clone(),
+            r.seed,
+        )
+    };
     let in_a: HashMap<_, &EpisodeRow> = a.iter().map(|r| (key(r), r)).collect();
     let pairs: Vec<(&EpisodeRow, &EpisodeRow)> = b
         .iter()
@@ -94,6 +101,15 @@ pub fn compare(a: &[EpisodeRow], b: &[EpisodeRow], seed: u64) -> Comparison {
         .iter()
         .filter(|(x, y)| x.outcome.success > 0.5 && y.outcome.success <= 0.5)
         .count();
+    // Each pair's house, numbered in pair order, for intervals that resample houses.
+    let mut houses: HashMap<&str, u32> = HashMap::new();
+    let house: Vec<u32> = pairs
+        .iter()
+        .map(|(x, _)| {
+            let next = houses.len() as u32;
+            *houses.entry(x.scene_id.as_str()).or_insert(next)
+        })
+        .collect();
     let metrics = METRICS
         .iter()
         .map(|m| {
@@ -103,7 +119,7 @@ pub fn compare(a: &[EpisodeRow], b: &[EpisodeRow], seed: u64) -> Comparison {
                 .collect();
             Difference {
                 metric: m.to_string(),
-                diff: bootstrap(&d, seed),
+                diff: cluster_bootstrap(&d, &house, seed),
                 p_value: sign_flip_p(&d, seed),
             }
         })
@@ -221,6 +237,17 @@ mod tests {
         // Two positive differences: of the 4 sign patterns only the observed and its mirror
         // reach |0.55|, p = 1/2 (success: 0 and 1, likewise 1/2).
         assert!((m("spl").p_value - 0.5).abs() < 0.03);
+    }
+
+    #[test]
+    fn episodes_pair_only_under_the_same_seed() {
+        // Two --seed runs number their (different) episodes alike; --seeds parts share ids
+        // only under the same seed.
+        let a = vec![row("0", 1.0, 0.5), row("1", 0.0, 0.0)];
+        let mut b = a.clone();
+        b[0].seed = 1;
+        let c = compare(&a, &b, 0);
+        assert_eq!((c.paired, c.unpaired), (1, (1, 1)));
     }
 
     #[test]
