@@ -73,6 +73,18 @@ enum Command {
         #[arg(long, default_value = "table")]
         format: String,
     },
+    /// The open-world study: for each qualified goal ("kitchen sink", "a sink and a stove") of a
+    /// zson-gen --open-world run, SR and how often it stops in the room it names, beside its
+    /// controls (the same start with the bare category); each episode's rooms visited and STOP
+    /// room in JSON.
+    Openworld {
+        /// .mcap recordings of the run.
+        #[arg(required = true, value_name = "FILE.mcap")]
+        files: Vec<PathBuf>,
+        /// Output: table or json.
+        #[arg(long, default_value = "table")]
+        format: String,
+    },
     /// CLIP diagnostics: the goal encoder's text × image alignment over the categories
     /// (similarity matrix, retrieval top-1/top-5 both ways, matched vs unmatched cosine, the
     /// modality gap, confused categories), from views of every goal object in the validation
@@ -408,6 +420,35 @@ fn run(args: Args) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&failures)?);
             } else {
                 print!("{}", zson_analysis::failures::table(&failures, episodes));
+            }
+            Ok(())
+        }
+        Command::Openworld { files, format } => {
+            if format != "table" && format != "json" {
+                bail!("--format {format}: expected table or json");
+            }
+            let mut eps = Vec::new();
+            for_each_episode(&files, false, |_, ep| {
+                eps.push(ep);
+                Ok(())
+            })?;
+            let rows = zson_analysis::openworld::study(&eps);
+            if rows.is_empty() {
+                bail!(
+                    "no room-qualified or compound goal in {} file(s) (record a zson-gen objectnav --open-world dataset)",
+                    files.len()
+                );
+            }
+            if format == "json" {
+                let visits: Vec<_> = eps.iter().map(zson_analysis::openworld::visit).collect();
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(
+                        &serde_json::json!({"goals": rows, "episodes": visits})
+                    )?
+                );
+            } else {
+                print!("{}", zson_analysis::openworld::table(&rows));
             }
             Ok(())
         }

@@ -9,7 +9,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use zson_sim::category::Category;
 use zson_sim::config::AgentConfig;
 use zson_sim::dataset::{Dataset, TaskKind, scene_path};
-use zson_sim::episodes::{imagenav_episodes, objectnav_episodes, open_world_episodes};
+use zson_sim::episodes::{
+    imagenav_episodes, objectnav_episodes, open_world_episodes, unqualified_twin,
+};
 use zson_sim::generator::{SceneGenerator, Split};
 use zson_sim::geometry::SceneGeometry;
 use zson_sim::map::{MapStyle, TopDownMap};
@@ -33,8 +35,9 @@ enum Command {
         /// Goal categories: hm3d (6), mp3d (21) or all (25).
         #[arg(long, default_value = "hm3d")]
         categories: String,
-        /// Also add open-world goals (room-qualified "kitchen sink", compound "a sink and a stove"),
-        /// this many per house.
+        /// Also add open-world goals (room-qualified "kitchen sink", compound "a sink and a stove",
+        /// "a sink and a toilet"), this many per house, each followed by its control: the same
+        /// start with the bare category ("sink"), where that is at least 1 m away.
         #[arg(long, default_value_t = 0, value_name = "N")]
         open_world: usize,
     },
@@ -144,7 +147,13 @@ fn run(args: Args) -> Result<()> {
                 TaskKind::ObjectNav,
                 |geo, nav, seed| {
                     let mut eps = objectnav_episodes(geo, nav, &cats, common.per_scene, seed, 1.0);
-                    eps.extend(open_world_episodes(geo, nav, open_world, seed, 1.0));
+                    // Each open-world episode, then its control: the same start, the bare
+                    // category (the open-world study compares where the two stop).
+                    for ep in open_world_episodes(geo, nav, open_world, seed, 1.0) {
+                        let twin = unqualified_twin(geo, nav, &ep, 1.0);
+                        eps.push(ep);
+                        eps.extend(twin);
+                    }
                     eps
                 },
             )

@@ -27,6 +27,7 @@ pub mod compare;
 pub mod failures;
 pub mod habitat;
 pub mod load;
+pub mod openworld;
 pub mod plot;
 pub mod stats;
 pub mod summary;

@@ -141,10 +141,11 @@ pub fn objectnav_episodes(
 
 /// The open-world goals zson can measure: room-qualified and compound goals of the kind the ZSON
 /// paper's qualitative study uses.
-pub const OPEN_WORLD_GOALS: [(Category, Option<RoomType>, Option<Category>); 8] = [
+pub const OPEN_WORLD_GOALS: [(Category, Option<RoomType>, Option<Category>); 9] = [
     (Category::Sink, Some(RoomType::Kitchen), None),
     (Category::Sink, Some(RoomType::Bathroom), None),
     (Category::Sink, None, Some(Category::Stove)),
+    (Category::Sink, None, Some(Category::Toilet)),
     (Category::Chair, Some(RoomType::Office), None),
     (Category::Chair, Some(RoomType::Kitchen), None),
     (Category::Cabinet, Some(RoomType::Bathroom), None),
@@ -166,6 +167,33 @@ pub fn open_world_episodes(
         .filter_map(|&(c, r, w)| object_goal(geo, nav, c, r, w))
         .collect();
     episodes_for_goals(geo, nav, goals, count, seed ^ 0x0FE0_0FE0, min_distance)
+}
+
+/// The same start with the goal's bare category ("sink" for "kitchen sink" or "a sink and a
+/// stove"): the open-world study's control, which tells whether the qualifier changed where the
+/// agent went. `None` for an unqualified goal, an image goal, or a category the house cannot
+/// reach from the start, or reaches within `min_distance` (another instance beside the start: no
+/// episode to speak of).
+pub fn unqualified_twin(
+    geo: &SceneGeometry,
+    nav: &NavGrid,
+    ep: &Episode,
+    min_distance: f32,
+) -> Option<Episode> {
+    let Goal::Object(g) = &ep.goal else {
+        return None;
+    };
+    if g.room.is_none() && g.with.is_none() {
+        return None;
+    }
+    let plain = object_goal(geo, nav, g.category, None, None)?;
+    let points: Vec<Vec2> = plain.view_points().map(Vec2::from).collect();
+    let d = DistanceField::new(nav, &points).distance(nav, Vec2::from(ep.start_position));
+    (d.is_finite() && d >= min_distance).then(|| Episode {
+        goal: Goal::Object(plain),
+        geodesic_distance: d,
+        ..ep.clone()
+    })
 }
 
 /// Samples `count` episodes among `goals` (uniformly), starts between `min_distance` and 30 m.
@@ -414,8 +442,8 @@ mod tests {
     }
 
     #[test]
-    fn open_world_episodes_carry_their_qualifiers() {
-        let mut seen = 0;
+    fn open_world_episodes_carry_their_qualifiers_and_twins_drop_them() {
+        let (mut seen, mut twins) = (0, 0);
         for i in 0..6 {
             let geo = scene(i);
             let nav = NavGrid::new(&geo, 0.18, 0.88);
@@ -425,9 +453,26 @@ mod tests {
                 };
                 assert!(g.room.is_some() || g.with.is_some(), "{}", g.text);
                 seen += 1;
+                let Some(t) = unqualified_twin(&geo, &nav, &e, 1.0) else {
+                    continue;
+                };
+                let Goal::Object(p) = &t.goal else {
+                    panic!("object goal expected")
+                };
+                // The same start, the bare category: its instances include the qualified ones,
+                // so it is never farther.
+                assert_eq!(
+                    (t.start_position, t.start_heading),
+                    (e.start_position, e.start_heading)
+                );
+                assert_eq!((p.category, p.room, p.with), (g.category, None, None));
+                assert_eq!(p.text, category_text(g.category));
+                assert!((1.0..=e.geodesic_distance + 1e-4).contains(&t.geodesic_distance));
+                assert!(p.instances.len() >= g.instances.len());
+                twins += 1;
             }
         }
-        assert!(seen > 0);
+        assert!(seen > 0 && twins > 0, "{seen} episodes, {twins} twins");
     }
 
     #[test]
