@@ -80,3 +80,75 @@ fn openworld_sets_qualified_goals_against_their_controls_from_a_real_run() {
     );
     assert!(text(&o).contains("stop in room"), "{}", text(&o));
 }
+
+/// `zson-eval --rollouts 3` runs each episode three times from the same start (other seeds), and
+/// `zson-analyze rollouts` draws each episode's three trajectories on its map in their colours.
+#[test]
+fn rollouts_of_one_start_are_drawn_together() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mcap, pics) = (dir.path().join("r.mcap"), dir.path().join("pics"));
+    let o = run(
+        env!("CARGO_BIN_EXE_zson-eval"),
+        &[
+            "--agent",
+            "semnav",
+            "--episodes",
+            "2",
+            "--rollouts",
+            "3",
+            "--max-steps",
+            "60",
+            "--mcap",
+            mcap.to_str().unwrap(),
+            "--out",
+            dir.path().join("out").to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(
+        env!("CARGO_BIN_EXE_zson-analyze"),
+        &[
+            "rollouts",
+            mcap.to_str().unwrap(),
+            "--out",
+            pics.to_str().unwrap(),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let said = text(&o);
+    let eps = zson_record::mcap::read_episodes(&mcap, Default::default()).unwrap();
+    assert_eq!(eps.len(), 6);
+    for ep in &eps[..2] {
+        let name = format!(
+            "{}_ep{}.png",
+            ep.start.scene_id.replace('/', "_"),
+            ep.start.episode_id
+        );
+        let img = image::open(pics.join(&name)).unwrap().to_rgb8();
+        assert!(said.contains(&name) && said.contains("seed 2"), "{said}");
+        // semnav samples its actions, so the rollouts part (a later one may cover an earlier
+        // where they coincide): at least two trajectory colours are on the picture.
+        let drawn = zson_analysis::triage::ROLLOUT_COLOURS[..3]
+            .iter()
+            .filter(|c| img.pixels().any(|p| p.0 == **c))
+            .count();
+        assert!(drawn >= 2, "{name}: {drawn} trajectory colours");
+    }
+    let o = run(
+        env!("CARGO_BIN_EXE_zson-analyze"),
+        &[
+            "rollouts",
+            mcap.to_str()
+                .unwrap()
+                .replace("r.mcap", "none.mcap")
+                .as_str(),
+            "--out",
+            "x",
+        ],
+    );
+    assert!(
+        !o.status.success() && text(&o).contains("none.mcap"),
+        "{}",
+        text(&o)
+    );
+}

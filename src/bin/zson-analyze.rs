@@ -85,6 +85,17 @@ enum Command {
         #[arg(long, default_value = "table")]
         format: String,
     },
+    /// Rollouts of the same episodes (a zson-eval --seeds / --rollouts run): each episode's
+    /// trajectories drawn on its map in their own colours, one PNG an episode (the paper's
+    /// qualitative figure), with each rollout's outcome and STOP room listed.
+    Rollouts {
+        /// .mcap recordings of the run.
+        #[arg(required = true, value_name = "FILE.mcap")]
+        files: Vec<PathBuf>,
+        /// Folder for the pictures.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
     /// CLIP diagnostics: the goal encoder's text × image alignment over the categories
     /// (similarity matrix, retrieval top-1/top-5 both ways, matched vs unmatched cosine, the
     /// modality gap, confused categories), from views of every goal object in the validation
@@ -420,6 +431,67 @@ fn run(args: Args) -> Result<()> {
                 println!("{}", serde_json::to_string_pretty(&failures)?);
             } else {
                 print!("{}", zson_analysis::failures::table(&failures, episodes));
+            }
+            Ok(())
+        }
+        Command::Rollouts { files, out } => {
+            let mut eps = Vec::new();
+            // With images: the map is one.
+            for_each_episode(&files, true, |_, ep| {
+                eps.push(ep);
+                Ok(())
+            })?;
+            // Rollouts of one episode: the same house, start and goal.
+            let mut groups: Vec<Vec<&zson_record::schema::EpisodeRecord>> = Vec::new();
+            for ep in &eps {
+                let same = |g: &Vec<&zson_record::schema::EpisodeRecord>| {
+                    let s = &g[0].start;
+                    (s.scene_id.as_str(), s.start_position, s.goal.as_str())
+                        == (
+                            ep.start.scene_id.as_str(),
+                            ep.start.start_position,
+                            ep.start.goal.as_str(),
+                        )
+                };
+                match groups.iter_mut().find(|g| same(g)) {
+                    Some(g) => g.push(ep),
+                    None => groups.push(vec![ep]),
+                }
+            }
+            groups.retain(|g| g.len() > 1);
+            if groups.is_empty() {
+                bail!(
+                    "no episode with several rollouts in {} file(s) (record a zson-eval --rollouts N run)",
+                    files.len()
+                );
+            }
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("--out {}: cannot create the folder", out.display()))?;
+            for g in &groups {
+                let s = &g[0].start;
+                let name = format!("{}_ep{}.png", s.scene_id.replace('/', "_"), s.episode_id);
+                let path = out.join(&name);
+                let png = zson_analysis::triage::rollouts_map(g).with_context(|| {
+                    format!(
+                        "{} ep {}: the recording has no map",
+                        s.scene_id, s.episode_id
+                    )
+                })?;
+                std::fs::write(&path, png)
+                    .with_context(|| format!("writing {}", path.display()))?;
+                let each: Vec<String> = g
+                    .iter()
+                    .map(|e| {
+                        let v = zson_analysis::openworld::visit(e);
+                        format!(
+                            "seed {} {}{}",
+                            e.start.seed,
+                            e.outcome.outcome.map_or("-", zson_sim::task::Outcome::name),
+                            v.stop_room.map(|r| format!(" in {r}")).unwrap_or_default()
+                        )
+                    })
+                    .collect();
+                println!("wrote {} ({}: {})", path.display(), s.goal, each.join(", "));
             }
             Ok(())
         }

@@ -88,7 +88,7 @@ struct Args {
     /// Evaluate every episode under this many seeds (--seed, --seed + 1, …; the episodes stay
     /// --seed's), as the paper reports the mean of 3 runs; each further seed's episodes are
     /// recorded as `<id>-s<seed>`, and the summary adds mean ± std over the seeds.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, visible_alias = "rollouts", default_value_t = 1)]
     seeds: usize,
 
     /// Step limit per episode.

@@ -56,14 +56,15 @@ fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>, w: i32) {
     }
 }
 
-/// The episode's map with its shortest path (green), its trajectory (red), the start (blue
-/// square) and the stop (black square), as PNG bytes; `None` without a map.
-pub fn trajectory_map(ep: &EpisodeRecord) -> Option<Vec<u8>> {
-    let ImageData::Png { bytes, .. } = ep.start.map.as_ref()? else {
+/// The episodes' map (the first's) with the shortest path (green), each trajectory in its own
+/// colour (`colours`, in turn), the start (blue square) and each stop (black square inside its
+/// trajectory's colour), as PNG bytes; `None` without a map or episodes.
+fn paths_map(eps: &[&EpisodeRecord], colours: &[Rgb<u8>]) -> Option<Vec<u8>> {
+    let s = &eps.first()?.start;
+    let ImageData::Png { bytes, .. } = s.map.as_ref()? else {
         return None;
     };
     let mut img = image::load_from_memory(bytes).ok()?.to_rgb8();
-    let s = &ep.start;
     let px = |p: [f32; 3]| {
         (
             (p[0] - s.map_origin[0]) * s.map_pixels_per_metre,
@@ -73,21 +74,54 @@ pub fn trajectory_map(ep: &EpisodeRecord) -> Option<Vec<u8>> {
     for w in s.shortest_path.windows(2) {
         line(&mut img, px(w[0]), px(w[1]), Rgb([40, 170, 60]), 1);
     }
-    let path: Vec<(f32, f32)> = std::iter::once(px(s.start_position))
-        .chain(ep.steps.iter().map(|st| px(st.position)))
-        .collect();
-    for w in path.windows(2) {
-        line(&mut img, w[0], w[1], Rgb([220, 30, 30]), 1);
+    let mut stops = Vec::new();
+    for (ep, colour) in eps.iter().zip(colours.iter().cycle()) {
+        let path: Vec<(f32, f32)> = std::iter::once(px(ep.start.start_position))
+            .chain(ep.steps.iter().map(|st| px(st.position)))
+            .collect();
+        for w in path.windows(2) {
+            line(&mut img, w[0], w[1], *colour, 1);
+        }
+        stops.extend(path.last().map(|&p| (p, *colour)));
     }
-    let mark = |img: &mut RgbImage, p: (f32, f32), c: Rgb<u8>| line(img, p, p, c, 4);
-    mark(&mut img, path[0], Rgb([30, 60, 220]));
-    if let Some(&last) = path.last() {
-        mark(&mut img, last, Rgb([0, 0, 0]));
+    let mark = |img: &mut RgbImage, p: (f32, f32), c: Rgb<u8>, w: i32| line(img, p, p, c, w);
+    mark(&mut img, px(s.start_position), Rgb([30, 60, 220]), 4);
+    for (p, colour) in stops {
+        mark(&mut img, p, Rgb([0, 0, 0]), 4);
+        if eps.len() > 1 {
+            mark(&mut img, p, colour, 2);
+        }
     }
     let mut out = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
         .ok()?;
     Some(out)
+}
+
+/// The episode's map with its shortest path (green), its trajectory (red), the start (blue
+/// square) and the stop (black square), as PNG bytes; `None` without a map.
+pub fn trajectory_map(ep: &EpisodeRecord) -> Option<Vec<u8>> {
+    paths_map(&[ep], &[Rgb([220, 30, 30])])
+}
+
+/// Colours of [`rollouts_map`]'s trajectories, in turn (distinct from the map's room colours'
+/// pastels, the green shortest path and the blue start).
+pub const ROLLOUT_COLOURS: [[u8; 3]; 8] = [
+    [220, 30, 30],
+    [240, 140, 0],
+    [150, 40, 190],
+    [0, 150, 160],
+    [200, 0, 120],
+    [120, 80, 20],
+    [90, 90, 90],
+    [230, 200, 0],
+];
+
+/// Several rollouts of one episode (the same start and goal, other seeds: `zson-eval --seeds`)
+/// on its map, each trajectory in its colour of [`ROLLOUT_COLOURS`] (the paper's qualitative
+/// figure), as PNG bytes; `None` without a map.
+pub fn rollouts_map(eps: &[&EpisodeRecord]) -> Option<Vec<u8>> {
+    paths_map(eps, &ROLLOUT_COLOURS.map(Rgb))
 }
 
 /// The last recorded RGB frame: JPEG as it is, raw RGB as PNG.
