@@ -64,11 +64,33 @@ def mean_std(values: list[float], scale: float = 1.0, digits: int = 3) -> str:
     return f"{m:.{digits}f} ± {s:.{digits}f}"
 
 
-def write_table(name: str, title: str, head: list[str], rows: list[list[str]], note: str) -> Path:
-    """Writes the Markdown table of experiment `name` and prints it; its path."""
+def plots(name: str, runs: list[tuple[str, Path]]) -> Path:
+    """`zson-analyze plot` over the runs' tables (label, run folder), side by side, into the
+    results folder's `<name>/`: SR and SPL by category and by start distance, episode lengths."""
+    base = os.environ.get("ZSON_EXPERIMENTS_OUT")
+    d = Path(base) / name if base else ROOT / "experiments" / "results" / name
+    tables = [str(run / "episodes.parquet") for _, run in runs]
+    labels = [a for label, _ in runs for a in ("--label", label)]
+    program("analyze", "plot", *tables, *labels, "--goal-encoder", "none", "--out", str(d))
+    return d
+
+
+def write_table(
+    name: str,
+    title: str,
+    head: list[str],
+    rows: list[list[str]],
+    note: str,
+    figures: tuple[str, ...] = (),
+) -> Path:
+    """Writes the Markdown table of experiment `name`, with the charts `figures` of its
+    [`plots`] below it, and prints it; its path."""
     lines = [f"## {title}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     lines += ["", note, ""]
+    lines += [f"![{f.replace('_', ' ')}]({name}/{f}.png)" for f in figures]
+    if figures:
+        lines.append("")
     text = "\n".join(lines)
     base = os.environ.get("ZSON_EXPERIMENTS_OUT")
     path = Path(base) / f"{name}.md" if base else ROOT / "experiments" / "results" / f"{name}.md"

@@ -6,7 +6,7 @@ imagenav --difficulty D`), under 3 evaluation seeds (`zson-eval --seeds 3`), mea
     python3 experiments/imagenav_difficulty.py     # writes experiments/results/imagenav_difficulty.md
 """
 
-from _common import budget, max_steps, out_dir, program, summary, write_table
+from _common import budget, max_steps, out_dir, plots, program, summary, write_table
 
 AGENTS = [("random", ["--agent", "random"]), ("semnav (zclip)", ["--agent", "semnav"])]
 
@@ -16,6 +16,7 @@ def main() -> None:
     out = out_dir("imagenav_difficulty")
     per_scene = max(1, -(-episodes // 20))
     rows = []
+    runs = []
     for difficulty in ["easy", "medium", "hard"]:
         data = out / f"{difficulty}.json.gz"
         program("gen", "imagenav", "--difficulty", difficulty, "--per-scene", str(per_scene),
@@ -24,6 +25,7 @@ def main() -> None:
             run = out / f"{difficulty}-{args[1]}"
             program("eval", *args, "--dataset", str(data), "--config", "A", "--episodes", str(episodes),
                     "--seeds", str(seeds), "--threads", "2", "--max-steps", max_steps(), "--out", str(run))
+            runs.append((f"{difficulty}-{args[1]}", run))
             s = summary(run)
             if seeds > 1:
                 st = s["seeds"]
@@ -33,6 +35,7 @@ def main() -> None:
                 sr = f"{100 * s['overall']['success']:.1f}"
                 spl = f"{s['overall']['spl']:.3f}"
             rows.append([difficulty, label, str(s["episodes"] // seeds), sr, spl])
+    plots("imagenav_difficulty", runs)
     write_table(
         "imagenav_difficulty",
         "ImageNav by difficulty, val houses, configuration A",
@@ -40,6 +43,7 @@ def main() -> None:
         rows,
         f"{seeds} evaluation seeds on the same episodes (`zson-eval --dataset D --seeds {seeds}`), "
         "mean ± std over the seeds.",
+        figures=("sr_by_distance", "episode_length"),
     )
 
 

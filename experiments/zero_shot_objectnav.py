@@ -5,9 +5,10 @@ episodes, configuration B, 500 steps, seeds 0, 1 and 2 × 20 episodes, mean ± s
     python3 experiments/zero_shot_objectnav.py     # writes experiments/results/zero_shot_objectnav.md
 """
 
-from _common import budget, max_steps, mean_std, out_dir, program, summary, write_table
+from _common import budget, max_steps, mean_std, out_dir, plots, program, summary, write_table
 
-# (label, goal encoder shown, zson-eval arguments)
+# (label, goal encoder shown, zson-eval arguments); the plots' short labels below
+SHORT = ["random", "semnav", "frontier", "semnav-concept", "frontier-concept", "oracle"]
 AGENTS = [
     ("random (uniform over the four actions)", "—", ["--agent", "random"]),
     ("semnav, the shipped checkpoint (actions sampled, as in the paper)", "zclip", ["--agent", "semnav"]),
@@ -40,6 +41,8 @@ def main() -> None:
             label, encoder, privileged,
             mean_std(metric("success"), 100, 1), mean_std(metric("spl")), mean_std(metric("soft_spl")),
         ])
+    # The plots compare the agents on the first seed's episodes.
+    plots("zero_shot_objectnav", [(SHORT[k], out / f"{k}-seed0") for k in range(len(AGENTS))])
     write_table(
         "zero_shot_objectnav",
         "Zero-shot ObjectNav, val houses, configuration B",
@@ -47,6 +50,7 @@ def main() -> None:
         rows,
         f"Seeds 0–{seeds - 1} × {episodes} episodes (the same for every agent), mean ± std over the seeds: "
         "`zson-eval --agent AGENT --seed S --episodes N --threads 2`.",
+        figures=("sr_by_category", "spl_by_category", "sr_by_distance"),
     )
 
 

@@ -22,6 +22,14 @@ fn experiment(script: &str, episodes: &str, seeds: &str) -> String {
     assert!(ok, "{script}: {out}\n{err}");
     let name = script.trim_end_matches(".py");
     let table = std::fs::read_to_string(dir.path().join(format!("{name}.md"))).unwrap();
+    // Its plots, where it draws them (zson-analyze plot: PNG and SVG of each chart).
+    let pics = dir.path().join(name);
+    if table.contains("![") {
+        assert!(
+            pics.join("sr_by_category.png").is_file(),
+            "{script}: no SR chart"
+        );
+    }
     assert_eq!(
         out.trim_end(),
         table.trim_end(),
@@ -47,6 +55,10 @@ fn rows(table: &str) -> Vec<Vec<String>> {
 #[test]
 fn zero_shot_objectnav_writes_every_agent_with_its_privilege() {
     let t = experiment("zero_shot_objectnav.py", "2", "2");
+    assert!(
+        t.contains("zero_shot_objectnav/"),
+        "the table links its plots: {t}"
+    );
     let r = rows(&t);
     assert_eq!(r.len(), 6, "{t}");
     assert!(
