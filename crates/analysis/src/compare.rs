@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use serde::Serialize;
 use zson_record::table::EpisodeRow;
 
-use crate::stats::{Estimate, cluster_bootstrap};
+use crate::stats::{Estimate, cluster_bootstrap, cluster_ids};
 use crate::summary::METRICS;
 
 /// Sign-flip resamples of the paired test.
@@ -101,15 +101,8 @@ pub fn compare(a: &[EpisodeRow], b: &[EpisodeRow], seed: u64) -> Comparison {
         .iter()
         .filter(|(x, y)| x.outcome.success > 0.5 && y.outcome.success <= 0.5)
         .count();
-    // Each pair's house, numbered in pair order, for intervals that resample houses.
-    let mut houses: HashMap<&str, u32> = HashMap::new();
-    let house: Vec<u32> = pairs
-        .iter()
-        .map(|(x, _)| {
-            let next = houses.len() as u32;
-            *houses.entry(x.scene_id.as_str()).or_insert(next)
-        })
-        .collect();
+    // Each pair's house, for intervals that resample houses.
+    let house = cluster_ids(pairs.iter().map(|(x, _)| x.scene_id.as_str()));
     let metrics = METRICS
         .iter()
         .map(|m| {

@@ -99,6 +99,18 @@ pub fn bootstrap(values: &[f64], seed: u64) -> Estimate {
     Estimate::from_resamples(mean, n, means)
 }
 
+/// Each key's cluster number for [`cluster_bootstrap`]: keys numbered in order of first
+/// appearance, so the numbers do not depend on a map's order.
+pub fn cluster_ids<'a>(keys: impl IntoIterator<Item = &'a str>) -> Vec<u32> {
+    let mut seen: std::collections::HashMap<&str, u32> = std::collections::HashMap::new();
+    keys.into_iter()
+        .map(|k| {
+            let next = seen.len() as u32;
+            *seen.entry(k).or_insert(next)
+        })
+        .collect()
+}
+
 /// The mean and the sample standard deviation (n − 1) of `values`, as papers report runs over
 /// seeds; the deviation is 0 for one value and both are NaN for none.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {

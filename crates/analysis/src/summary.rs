@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use zson_sim::metrics::Metric;
 
-use crate::stats::{Estimate, Resampling, bootstrap, cluster_bootstrap, mean_std};
+use crate::stats::{Estimate, Resampling, bootstrap, cluster_bootstrap, cluster_ids, mean_std};
 
 /// The metrics summarised (columns of the episode table).
 pub const METRICS: [Metric; 6] = [
@@ -85,16 +85,9 @@ fn column(df: &DataFrame, name: &str) -> PolarsResult<Vec<f64>> {
 /// Each row's house as a number (in order of first appearance), for the cluster bootstrap.
 fn houses(df: &DataFrame) -> PolarsResult<Vec<u32>> {
     let ids = df.column("scene_id")?.cast(&DataType::String)?;
-    // Numbered in row order, so the numbers do not depend on the map's order.
-    let mut seen: std::collections::HashMap<&str, u32> = std::collections::HashMap::new();
-    Ok(ids
-        .str()?
-        .iter()
-        .map(|s| {
-            let next = seen.len() as u32;
-            *seen.entry(s.unwrap_or_default()).or_insert(next)
-        })
-        .collect())
+    Ok(cluster_ids(
+        ids.str()?.iter().map(Option::unwrap_or_default),
+    ))
 }
 
 fn row(
