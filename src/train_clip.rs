@@ -14,8 +14,7 @@ use anyhow::{Context, Result, bail};
 use tch::{Device, Tensor, nn};
 use zson_agent::adam::{Adam, AdamConfig};
 use zson_agent::framed;
-use zson_agent::vocab::Meaning;
-use zson_agent::zclip::captions::{self, named_objects, named_room};
+use zson_agent::zclip::captions;
 use zson_agent::zclip::encoder::{self, ZclipEncoder, ZclipHeader};
 use zson_agent::zclip::model::{Zclip, ZclipConfig, contrastive_loss};
 use zson_agent::zclip::views::{HouseViews, LabelledView};
@@ -196,6 +195,32 @@ fn replacement(order: &[usize], s: usize) -> (usize, usize) {
     (s % n, order[(n + s - 1) % order.len()])
 }
 
+/// The weight of a caption as a positive of a view that shows its subject without being of it
+/// (a cushion on the sofa a view faces). Captions of the view's own subject weigh 1: the softmax
+/// learns to rank a view's subject above the rest it shows, and both above what it does not show.
+pub const PRESENT_WEIGHT: f32 = 0.25;
+
+/// The contrastive loss's targets `[n, n]` of a batch: view `i`, caption `j` weigh 1 when the
+/// caption names the view's subject ([`captions::subject`]), [`PRESENT_WEIGHT`] when it is
+/// otherwise true of the view, else 0. A caption is always true of its own view.
+pub fn positives(batch: &[(LabelledView, captions::Caption)]) -> Tensor {
+    let n = batch.len();
+    let mut w = vec![0f32; n * n];
+    for (i, (v, _)) in batch.iter().enumerate() {
+        let subject = captions::subject(&v.shown, v.target);
+        for (j, (_, c)) in batch.iter().enumerate() {
+            w[i * n + j] = if subject == Some(c.subject) {
+                1.0
+            } else if i == j || captions::true_of(&v.shown, c.subject) {
+                PRESENT_WEIGHT
+            } else {
+                0.0
+            };
+        }
+    }
+    Tensor::from_slice(&w).view([n as i64, n as i64])
+}
+
 impl TrainClip {
     /// Starts a run in `options.out`, or resumes the one there when `options.resume`.
     pub fn start(options: TrainClipOptions) -> Result<Self> {
@@ -304,7 +329,7 @@ impl TrainClip {
         while out.len() < self.options.batch && misses < 10 * self.options.batch {
             let h = rng.below(self.pool.len());
             match self.pool[h].draw(&mut rng) {
-                Some(v) => match captions::draw(&v.shown, &mut rng) {
+                Some(v) => match captions::draw(&v.shown, v.target, &mut rng) {
                     Some(c) => out.push((v, c)),
                     None => misses += 1,
                 },
@@ -322,23 +347,7 @@ impl TrainClip {
         }
         let frames: Vec<&zson_sim::render::Frame> = batch.iter().map(|(v, _)| &v.frame).collect();
         let texts: Vec<&str> = batch.iter().map(|(_, c)| c.text.as_str()).collect();
-        // A caption is true of every view that shows its subject.
-        let n = batch.len();
-        let mut positive = vec![0f32; n * n];
-        for (i, (v, _)) in batch.iter().enumerate() {
-            let objects = named_objects(&v.shown);
-            let room = named_room(&v.shown);
-            for (j, (_, c)) in batch.iter().enumerate() {
-                let true_of = match c.subject {
-                    Meaning::Object(cat) => objects.iter().any(|&(o, _)| o == cat),
-                    Meaning::Room(r) => room == Some(r),
-                };
-                if true_of || i == j {
-                    positive[i * n + j] = 1.0;
-                }
-            }
-        }
-        let positive = Tensor::from_slice(&positive).view([n as i64, n as i64]);
+        let positive = positives(&batch);
         let images = self.model.encode_images(&self.model.images(&frames));
         let text = self.model.encode_texts(&texts);
         let loss = contrastive_loss(&images, &text, &positive, &self.model.logit_scale());
@@ -436,6 +445,59 @@ mod tests {
         assert!((lr(600) - 0.5e-3).abs() < 1e-9, "{}", lr(600));
         assert!(lr(1099) < 1e-8 && lr(1099) >= 0.0);
         assert!((1..1100).all(|s| s <= 100 || lr(s) <= lr(s - 1)));
+    }
+
+    /// A view facing a cushion on a sofa, one of the sofa from anywhere, one of a kitchen: each
+    /// caption weighs 1 for the views of its subject, 0.25 where it is only true, 0 elsewhere.
+    #[test]
+    fn targets_weigh_a_views_subject_over_what_else_it_shows() {
+        use zson_agent::shown::Shown;
+        use zson_agent::vocab::Meaning;
+        use zson_sim::room::RoomType;
+        let view = |objects: Vec<(Category, f32)>, target| LabelledView {
+            scene_id: "s".into(),
+            position: [0.0, 0.0],
+            heading: 0.0,
+            target,
+            frame: Default::default(),
+            shown: Shown {
+                objects,
+                rooms: vec![(RoomType::Kitchen, 0.5)],
+            },
+        };
+        let caption = |subject| captions::Caption {
+            text: "a caption.".into(),
+            subject,
+        };
+        let (sofa, cushion) = (Category::Sofa, Category::Cushion);
+        let batch = vec![
+            (
+                view(vec![(cushion, 0.1), (sofa, 0.4)], Some(cushion)),
+                caption(Meaning::Object(sofa)),
+            ),
+            (
+                view(vec![(sofa, 0.3)], None),
+                caption(Meaning::Object(sofa)),
+            ),
+            (
+                view(vec![], None),
+                caption(Meaning::Room(RoomType::Kitchen)),
+            ),
+            (
+                view(vec![(cushion, 0.1), (sofa, 0.4)], Some(cushion)),
+                caption(Meaning::Object(cushion)),
+            ),
+        ];
+        let w: Vec<f32> = positives(&batch).flatten(0, 1).try_into().unwrap();
+        let p = PRESENT_WEIGHT;
+        #[rustfmt::skip]
+        let want = [
+            p, p, p, 1.0,
+            1.0, 1.0, p, 0.0,
+            0.0, 0.0, 1.0, 0.0,
+            p, p, p, 1.0,
+        ];
+        assert_eq!(w, want);
     }
 
     /// `pool_at` is the pool the step-by-step replacement leaves, at every step.

@@ -63,12 +63,12 @@ struct Args {
     argmax: bool,
 
     /// frontier: the cosine a view patch must reach with the goal to localise it (default 0.25
-    /// with concept, 0.2 with a learned encoder).
+    /// with concept, 0.35 with a learned encoder).
     #[arg(long, value_name = "COSINE")]
     frontier_threshold: Option<f32>,
 
     /// frontier: how much a patch's cosine with the goal must exceed its cosine with every other
-    /// object and room name (default: off with concept, 0.07 with a learned encoder).
+    /// object and room name (default: off with concept, 0.04 with a learned encoder).
     #[arg(long, value_name = "COSINE")]
     frontier_label_margin: Option<f32>,
 

@@ -54,8 +54,9 @@ pub struct FrontierParams {
 impl FrontierParams {
     /// The defaults for the goal encoder named `encoder`. `concept`'s levels are constants, so an
     /// absolute threshold localises with it; a learned encoder's cosines differ by category (zclip's
-    /// matched level runs from 0.29 for toilets to 0.43 for sofas), so the goal must also beat
-    /// the other labels. zclip's values were chosen on train houses (docs/AGENTS.md).
+    /// matched level runs from 0.34 for toilets to 0.51 for gym equipment), so the goal must also
+    /// beat the other labels. zclip's values were chosen on train houses (docs/ARCHITECTURE.md,
+    /// "Agents").
     pub fn for_encoder(encoder: &str) -> Self {
         let d = Self::default();
         if encoder == "concept" {
@@ -71,9 +72,9 @@ impl FrontierParams {
 }
 
 /// [`FrontierParams::for_encoder`]'s absolute threshold for learned encoders.
-pub const ZCLIP_THRESHOLD: f32 = 0.2;
+pub const ZCLIP_THRESHOLD: f32 = 0.35;
 /// [`FrontierParams::for_encoder`]'s label margin for learned encoders.
-pub const ZCLIP_LABEL_MARGIN: f32 = 0.07;
+pub const ZCLIP_LABEL_MARGIN: f32 = 0.04;
 
 /// The labels a text goal is told apart from: the names of every object category and room type
 /// that none of its words names.

@@ -186,7 +186,7 @@ pub enum SemNavError {
     /// The checkpoint was trained with another goal encoder: its inputs would mean something
     /// else.
     #[error(
-        "{path}: trained with the goal encoder {trained} ({recorded}), not {given}; pass --goal-encoder {trained}"
+        "{path}: trained with the goal encoder {trained} ({recorded}), not {given}; pass --goal-encoder with the weights it was trained with, or retrain it with these"
     )]
     OtherEncoder {
         /// The file.

@@ -70,6 +70,35 @@ pub fn named_room(shown: &Shown) -> Option<RoomType> {
         .map(|&(r, _)| r)
 }
 
+/// Share of a facing view's training captions that name the object it faces (its subject); the
+/// rest are drawn in proportion to cover, the subject among them. A photo's caption names what it
+/// was taken of, so zclip learns which of the objects in view is the view's subject.
+pub const SUBJECT_SHARE: f32 = 0.5;
+
+/// What a view is of: the object it faces when its captions name it (`target`), else the object
+/// covering most, else the room; `None` when nothing is nameable.
+pub fn subject(shown: &Shown, target: Option<Category>) -> Option<Meaning> {
+    let objects = named_objects(shown);
+    if let Some(t) = target
+        && objects.iter().any(|&(c, _)| c == t)
+    {
+        return Some(Meaning::Object(t));
+    }
+    match objects.first() {
+        Some(&(c, _)) => Some(Meaning::Object(c)),
+        None => named_room(shown).map(Meaning::Room),
+    }
+}
+
+/// Whether a caption about `m` is true of a view showing `shown`: `m` is one of its named objects
+/// or its named room.
+pub fn true_of(shown: &Shown, m: Meaning) -> bool {
+    match m {
+        Meaning::Object(c) => named_objects(shown).iter().any(|&(o, _)| o == c),
+        Meaning::Room(r) => named_room(shown) == Some(r),
+    }
+}
+
 /// Whether `shown` has anything its captions name (an object or the room).
 pub fn nameable(shown: &Shown) -> bool {
     !named_objects(shown).is_empty() || named_room(shown).is_some()
@@ -121,12 +150,14 @@ pub fn captions(shown: &Shown) -> Vec<Caption> {
     out
 }
 
-/// One caption for a training view: an object drawn in proportion to its cover (the room when
-/// no object is named), one of its phrases, and a template, room-qualified one time in three
-/// when the room is named. `None` when nothing is nameable.
-pub fn draw(shown: &Shown, rng: &mut Rng) -> Option<Caption> {
+/// One caption for a training view: for a view facing `target` (named in it), the target
+/// [`SUBJECT_SHARE`] of the time; otherwise an object drawn in proportion to its cover (the room
+/// when no object is named); then one of its phrases, and a template, room-qualified one time in
+/// three when the room is named. `None` when nothing is nameable.
+pub fn draw(shown: &Shown, target: Option<Category>, rng: &mut Rng) -> Option<Caption> {
     let objects = named_objects(shown);
     let room = named_room(shown);
+    let faced = target.filter(|t| objects.iter().any(|&(c, _)| c == *t));
     let Some(&(first, _)) = objects.first() else {
         let subject = Meaning::Room(room?);
         let p = rng.pick(&phrases(subject))?.clone();
@@ -137,14 +168,19 @@ pub fn draw(shown: &Shown, rng: &mut Rng) -> Option<Caption> {
         });
     };
     let total: f32 = objects.iter().map(|(_, a)| a).sum();
-    let mut x = rng.f32() * total;
     let mut c = first;
-    for &(cat, a) in &objects {
-        c = cat;
-        if x < a {
-            break;
+    match faced {
+        Some(t) if rng.chance(SUBJECT_SHARE) => c = t,
+        _ => {
+            let mut x = rng.f32() * total;
+            for &(cat, a) in &objects {
+                c = cat;
+                if x < a {
+                    break;
+                }
+                x -= a;
+            }
         }
-        x -= a;
     }
     let subject = Meaning::Object(c);
     let p = rng.pick(&phrases(subject))?.clone();
@@ -243,7 +279,7 @@ mod tests {
         assert!(!nameable(&shown(&[], &[(RoomType::Kitchen, 0.1)])));
         assert!(!nameable(&shown(&[(Category::Bed, 0.01)], &[])));
         let mut rng = Rng::new(3);
-        assert!(draw(&shown(&[(Category::Bed, 0.01)], &[]), &mut rng).is_none());
+        assert!(draw(&shown(&[(Category::Bed, 0.01)], &[]), None, &mut rng).is_none());
     }
 
     #[test]
@@ -257,7 +293,7 @@ mod tests {
         let (mut bed, mut qualified) = (0, 0);
         let n = 4000;
         for _ in 0..n {
-            let c = draw(&s, &mut rng).unwrap();
+            let c = draw(&s, None, &mut rng).unwrap();
             assert!(all.contains(&c.text), "{:?}", c.text);
             bed += usize::from(c.subject == Meaning::Object(Category::Bed));
             qualified += usize::from(named(&c.text).contains(&Meaning::Room(RoomType::Bedroom)));
@@ -270,8 +306,45 @@ mod tests {
         let mut a = Rng::new(5);
         let mut b = Rng::new(5);
         for _ in 0..50 {
-            assert_eq!(draw(&s, &mut a), draw(&s, &mut b));
+            assert_eq!(draw(&s, None, &mut a), draw(&s, None, &mut b));
         }
+    }
+
+    #[test]
+    fn a_facing_view_is_of_its_target_and_its_captions_favour_it() {
+        let s = shown(
+            &[
+                (Category::Bed, 0.3),
+                (Category::Cushion, 0.05),
+                (Category::Towel, 0.01),
+            ],
+            &[(RoomType::Bedroom, 0.4)],
+        );
+        let (bed, cushion) = (
+            Meaning::Object(Category::Bed),
+            Meaning::Object(Category::Cushion),
+        );
+        assert_eq!(subject(&s, Some(Category::Cushion)), Some(cushion));
+        // A target too small to name, or none: the largest object.
+        assert_eq!(subject(&s, Some(Category::Towel)), Some(bed));
+        assert_eq!(subject(&s, None), Some(bed));
+        let room = shown(&[], &[(RoomType::Bedroom, 0.4)]);
+        assert_eq!(subject(&room, None), Some(Meaning::Room(RoomType::Bedroom)));
+        assert_eq!(subject(&shown(&[], &[]), None), None);
+        assert!(true_of(&s, cushion) && true_of(&s, Meaning::Room(RoomType::Bedroom)));
+        assert!(!true_of(&s, Meaning::Object(Category::Towel)));
+        // The cushion: half the captions, plus its cover's share (1 in 7) of the other half.
+        let mut rng = Rng::new(4);
+        let n = 4000;
+        let named_cushion = (0..n)
+            .filter(|_| draw(&s, Some(Category::Cushion), &mut rng).unwrap().subject == cushion)
+            .count() as f32
+            / n as f32;
+        let expected = SUBJECT_SHARE + (1.0 - SUBJECT_SHARE) * 0.05 / 0.35;
+        assert!(
+            (named_cushion - expected).abs() < 0.03,
+            "{named_cushion} vs {expected}"
+        );
     }
 
     #[test]

@@ -1,11 +1,14 @@
 //! zclip's two towers and its loss. The image tower is a small convolutional network over RGB
-//! alone (128×128, GroupNorm, global average pooling); the text tower is a bag of CLIP BPE tokens
+//! alone (128×128, GroupNorm, then a learned spatial pooling: a softmax over the feature map's
+//! cells, so the view's embedding can weigh what is where, as CLIP RN50's attention pooling has
+//! positional embeddings); the text tower is a bag of CLIP BPE tokens
 //! (CLIP's tokenizer, each token hashed into two of [`ZclipConfig::buckets`] rows whose sum is
 //! its vector, so no two tokens of the vocabulary share one) followed by a two-layer MLP. Both
 //! end in CLIP RN50's 1024 dimensions, unit length. The loss is CLIP's symmetric InfoNCE with a
-//! learned temperature, with one change: a caption is a positive of every view of the batch it is
-//! true of (its subject covers the view), not only of its own, so the views of one category in a
-//! batch do not push each other's captions away.
+//! learned temperature, with one change: the targets are weights, so a caption is a positive of
+//! every view of the batch it is true of, not only of its own (the views of one category in a
+//! batch do not push each other's captions away), and more so of the views that are of its subject
+//! (`zson-train-clip`'s `positives`).
 
 use instant_clip_tokenizer::{Token, Tokenizer};
 use tch::nn::{self, Module};
@@ -49,6 +52,8 @@ pub struct Zclip {
     config: ZclipConfig,
     /// The convolutions, to the 8×8 feature map.
     image: nn::Sequential,
+    /// The spatial pooling's logits, one a feature-map cell (row by row).
+    pool_logits: Tensor,
     image_proj: nn::Linear,
     tokens: nn::Embedding,
     text: nn::Sequential,
@@ -101,6 +106,10 @@ impl Zclip {
                 .add_fn(|x| x.relu());
             cin = cout;
         }
+        // Four stride-2 convolutions, each rounding up (padding k / 2).
+        let side = (0..4).fold(config.image_size, |s, _| (s + 1) / 2);
+        // Zero logits: average pooling to start with.
+        let pool_logits = p.var("pool_logits", &[side * side], nn::Init::Const(0.0));
         let image_proj = nn::linear(p / "image_proj", cin, config.dim, Default::default());
         let tokens = nn::embedding(
             p / "tokens",
@@ -130,6 +139,7 @@ impl Zclip {
         Self {
             config,
             image,
+            pool_logits,
             image_proj,
             tokens,
             text,
@@ -164,23 +174,28 @@ impl Zclip {
         (frames_tensor(frames, self.config.image_size, self.device) - mean) / std
     }
 
+    /// The feature map `[n, c, h, w]` pooled over its cells by the learned weights: `[n, c]`.
+    fn pool(&self, map: &Tensor) -> Tensor {
+        let w = self
+            .pool_logits
+            .softmax(0, Kind::Float)
+            .view([1, 1, map.size()[2], map.size()[3]]);
+        (map * w).sum_dim_intlist(&[2i64, 3][..], false, Kind::Float)
+    }
+
     /// Unit image embeddings `[n, dim]` of preprocessed images.
     pub fn encode_images(&self, x: &Tensor) -> Tensor {
-        let pooled = self
-            .image
-            .forward(x)
-            .mean_dim(&[2i64, 3][..], false, Kind::Float);
+        let pooled = self.pool(&self.image.forward(x));
         unit(&self.image_proj.forward(&pooled))
     }
 
     /// One image's unit embedding `[1, dim]` and the unit embeddings `[k·k, dim]` of its `k`×`k`
-    /// regions, row by row from the top left, from one pass: the feature map is average-pooled
-    /// over the whole and over each region (adaptive pooling, as MaskCLIP reads CLIP's dense
-    /// features), then projected. The projection is linear, so the whole's embedding is the one
-    /// [`encode_images`](Self::encode_images) gives.
+    /// regions, row by row from the top left, from one pass: the feature map is pooled over the
+    /// whole as [`encode_images`](Self::encode_images) pools it, and average-pooled over each
+    /// region (adaptive pooling, as MaskCLIP reads CLIP's dense features), then projected.
     pub fn encode_image_regions(&self, x: &Tensor, k: i64) -> (Tensor, Tensor) {
         let map = self.image.forward(x);
-        let whole = map.mean_dim(&[2i64, 3][..], false, Kind::Float);
+        let whole = self.pool(&map);
         let regions = map
             .adaptive_avg_pool2d([k, k])
             .flatten(2, 3)
@@ -311,6 +326,15 @@ mod tests {
         assert!(max_diff(&whole, &m.encode_images(&x)) < 1e-5);
         let map = m.image.forward(&x);
         assert_eq!(map.size(), [1, 64, 3, 3]);
+        // Zero logits pool evenly; logits favouring the centre cell make the whole that cell.
+        let mean = map.mean_dim(&[2i64, 3][..], false, Kind::Float);
+        assert!(max_diff(&whole, &unit(&m.image_proj.forward(&mean))) < 1e-5);
+        let centre = unit(&m.image_proj.forward(&map.select(2, 1).select(2, 1)));
+        tch::no_grad(|| {
+            let logits = m.pool_logits.shallow_clone();
+            let _ = logits.get(4).fill_(50.0);
+        });
+        assert!(max_diff(&m.encode_images(&x), &centre) < 1e-5);
         for (i, (y, xx)) in (0..3).flat_map(|y| (0..3).map(move |x| (y, x))).enumerate() {
             let cell = map.select(2, y).select(2, xx);
             let want = unit(&m.image_proj.forward(&cell));

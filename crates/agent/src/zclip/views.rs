@@ -251,7 +251,8 @@ mod tests {
             let (va, vb) = (a.draw(&mut ra).unwrap(), b.draw(&mut rb).unwrap());
             assert_eq!(va.frame.rgb, vb.frame.rgb);
             assert_eq!(va.shown, vb.shown);
-            assert!(captions::draw(&va.shown, &mut Rng::new(0)).is_some());
+            assert!(captions::draw(&va.shown, va.target, &mut Rng::new(0)).is_some());
+            assert!(captions::subject(&va.shown, va.target).is_some());
             facing += usize::from(va.target.is_some());
         }
         assert!((24..=38).contains(&facing), "{facing} of 40 facing");
