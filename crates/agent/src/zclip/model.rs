@@ -251,10 +251,11 @@ impl Zclip {
 }
 
 /// CLIP's symmetric InfoNCE over a batch of image embeddings `images` `[n, d]` and text
-/// embeddings `texts` `[m, d]` (unit length), at logit scale `scale`. `positive` `[n, m]` (0/1)
-/// says which texts are true of which images; every image and every text needs at least one. The
-/// image→text loss is the cross-entropy of each image's softmax over texts against its positives
-/// (spread evenly); the text→image loss likewise; the result is their mean.
+/// embeddings `texts` `[m, d]` (unit length), at logit scale `scale`. `positive` `[n, m]` (weights
+/// ≥ 0) says how true each text is of each image; every image and every text needs a positive
+/// one. The image→text loss is the cross-entropy of each image's softmax over texts against its
+/// row of weights, normalised to sum to 1; the text→image loss likewise by columns; the result is
+/// their mean.
 pub fn contrastive_loss(
     images: &Tensor,
     texts: &Tensor,
