@@ -78,23 +78,23 @@ pub const SUBJECT_SHARE: f32 = 0.5;
 /// What a view is of: the object it faces when its captions name it (`target`), else the object
 /// covering most, else the room; `None` when nothing is nameable.
 pub fn subject(shown: &Shown, target: Option<Category>) -> Option<Meaning> {
-    let objects = named_objects(shown);
     if let Some(t) = target
-        && objects.iter().any(|&(c, _)| c == t)
+        && true_of(shown, Meaning::Object(t))
     {
         return Some(Meaning::Object(t));
     }
-    match objects.first() {
+    match named_objects(shown).first() {
         Some(&(c, _)) => Some(Meaning::Object(c)),
         None => named_room(shown).map(Meaning::Room),
     }
 }
 
 /// Whether a caption about `m` is true of a view showing `shown`: `m` is one of its named objects
-/// or its named room.
+/// (covers [`MIN_COVER`]) or its named room. Called for every view–caption pair of a training
+/// batch, so it checks the cover without building [`named_objects`]' sorted list.
 pub fn true_of(shown: &Shown, m: Meaning) -> bool {
     match m {
-        Meaning::Object(c) => named_objects(shown).iter().any(|&(o, _)| o == c),
+        Meaning::Object(c) => shown.objects.iter().any(|&(o, a)| o == c && a >= MIN_COVER),
         Meaning::Room(r) => named_room(shown) == Some(r),
     }
 }
@@ -157,7 +157,7 @@ pub fn captions(shown: &Shown) -> Vec<Caption> {
 pub fn draw(shown: &Shown, target: Option<Category>, rng: &mut Rng) -> Option<Caption> {
     let objects = named_objects(shown);
     let room = named_room(shown);
-    let faced = target.filter(|t| objects.iter().any(|&(c, _)| c == *t));
+    let faced = target.filter(|&t| true_of(shown, Meaning::Object(t)));
     let Some(&(first, _)) = objects.first() else {
         let subject = Meaning::Room(room?);
         let p = rng.pick(&phrases(subject))?.clone();

@@ -89,6 +89,9 @@ impl Zclip {
         let w = config.width;
         let mut image = nn::seq();
         let mut cin = 3;
+        // The feature map's side: each convolution divides it by its stride, rounding up
+        // (padding k / 2).
+        let mut side = config.image_size;
         // 128 → 64 → 32 → 16 → 8, then one more 3×3 at 8×8.
         for (k, (cout, kernel, stride)) in [
             (w, 5, 2),
@@ -105,9 +108,8 @@ impl Zclip {
                 .add(gn(p / format!("norm{k}"), cout))
                 .add_fn(|x| x.relu());
             cin = cout;
+            side = (side + stride - 1) / stride;
         }
-        // Four stride-2 convolutions, each rounding up (padding k / 2).
-        let side = (0..4).fold(config.image_size, |s, _| (s + 1) / 2);
         // Zero logits: average pooling to start with.
         let pool_logits = p.var("pool_logits", &[side * side], nn::Init::Const(0.0));
         let image_proj = nn::linear(p / "image_proj", cin, config.dim, Default::default());
